@@ -115,3 +115,21 @@ def test_ddp_with_two_cpu_processes_through_the_cli(tmp_path):
     ckpt = torch.load(last_checkpoint(tmp_path), weights_only=True)
     assert ckpt["global_step"] == 2
     assert ckpt["epfv2"]["metrics"]["val/mpjpe"] > 0
+
+
+def test_shuffle_order_follows_the_run_seed(monkeypatch):
+    """The training order is a function of (run seed, epoch): seed_everything(k) changes it, as under DDP."""
+    import lightning as L
+
+    from epfv2_zoo.train.data import EpochSeededSampler, run_seed
+
+    monkeypatch.delenv("PL_GLOBAL_SEED", raising=False)
+    assert run_seed() == 0
+    L.seed_everything(3, verbose=False)
+    assert run_seed() == 3
+    orders = {seed: list(EpochSeededSampler(50, seed=seed)) for seed in (0, 3)}
+    assert orders[0] != orders[3] and sorted(orders[3]) == list(range(50))
+    again = EpochSeededSampler(50, seed=3)
+    assert list(again) == orders[3]
+    again.set_epoch(1)
+    assert list(again) != orders[3]

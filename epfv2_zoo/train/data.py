@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import lightning as L
 import torch
@@ -38,7 +39,8 @@ class EpochSeededSampler(Sampler[int]):
 
     Lightning calls ``set_epoch`` before each epoch, so a run resumed from a checkpoint sees exactly the order an
     uninterrupted run would (a DataLoader-owned generator would restart from its seed instead). Under DDP Lightning
-    swaps in its ``DistributedSampler``, which follows the same rule.
+    swaps in its ``DistributedSampler``, which follows the same rule. The DataModules pass the run's seed
+    (:func:`run_seed`), so ``seed_everything: k`` changes the data order, as it does under DDP.
     """
 
     def __init__(self, num_items: int, seed: int = 0) -> None:
@@ -55,6 +57,12 @@ class EpochSeededSampler(Sampler[int]):
         return iter(torch.randperm(self.num_items, generator=g).tolist())
 
 
+def run_seed() -> int:
+    """The seed of the run: ``PL_GLOBAL_SEED``, which ``seed_everything`` sets (0 when unseeded); Lightning seeds its
+    ``DistributedSampler`` from the same variable."""
+    return int(os.environ.get("PL_GLOBAL_SEED", 0))
+
+
 class _EgoDataModule(L.LightningDataModule):
     def __init__(self, batch_size: int = 4, num_workers: int = 0, eval_batch_size: int | None = None) -> None:
         super().__init__()
@@ -63,7 +71,7 @@ class _EgoDataModule(L.LightningDataModule):
         self.num_workers = num_workers
 
     def _loader(self, dataset: Dataset, shuffle: bool, batch_size: int | None = None) -> DataLoader:
-        sampler = EpochSeededSampler(len(dataset)) if shuffle else None
+        sampler = EpochSeededSampler(len(dataset), seed=run_seed()) if shuffle else None
         return DataLoader(dataset, batch_size=batch_size or self.batch_size, sampler=sampler,
                           num_workers=self.num_workers, collate_fn=collate_batches,
                           persistent_workers=self.num_workers > 0, drop_last=False)
