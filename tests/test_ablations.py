@@ -22,7 +22,7 @@ def test_every_variant_is_a_valid_override_set_of_one_model(budget):
     assert full.query.kind == "headset" and full.heads.uncertainty and full.decoder.window == budget.clip_len
     for v in study.variants:
         cfg = get_config(budget.arch, **v.model_overrides(budget))  # raises on an unknown key or a wrong type
-        assert cfg.backbone.name in list_backbones()
+        assert cfg.backbone.name in list_backbones(include_test=True)
         assert cfg.image_size == tuple(budget.image_size)
         changed = {f for f in ("backbone", "query", "decoder", "heads") if getattr(cfg, f) != getattr(full, f)}
         expected = {"kpt_head": {"heads"}, "no_temporal": {"decoder"}, "no_projection_condition": {"decoder"},
@@ -53,7 +53,9 @@ def test_budgets_and_run_specs():
         assert all(s.teacher_dir == mine[0].publish_dir for s in mine if s.als is not None)
         assert all(s.teacher_dir is None for s in mine if s.als is None)
         assert {s.clip_len * s.batch_size for s in mine} == {budget.clip_len * budget.batch_size}  # frames per step
-        assert {s.eval_clip_len for s in mine} == {budget.clip_len} and {s.steps for s in mine[1:]} == {budget.steps}
+        assert {s.eval_clip_len for s in mine} == {budget.clip_len}
+        assert {s.steps for s in mine[1:] if s.variant != A.MEAN_POSE} == {budget.steps}
+        assert [s.steps for s in mine if s.variant == A.MEAN_POSE] == [0]  # the no-image baseline trains nothing
     with pytest.raises(ValueError, match="unknown variant"):
         A.paper_study(budget).select(["full", "nope"])
     assert all(s.variant != A.TEACHER for s in A.run_specs(A.paper_study(budget).select(["full", "kpt_head"]), "o"))
@@ -112,7 +114,7 @@ def test_table_rendering_and_files(tmp_path):
     assert "within noise" in md and "inconclusive" in md and "## Sequence length" in md and "## Backbone" in md
     assert "4.17 / 5.74 / 6.91 / 0.42" in md  # the full model's paper row
     assert summary["variants"]["kpt_head"]["metrics"]["overall"]["n"] == 3
-    assert [p["unlabeled_sequences"] for p in summary["als_curve"]] == [0, 2, 4]
+    assert [p["unlabeled_sequences"] for p in summary["als_curve"]] == list(A.QUICK_BUDGET.als_pool_sizes)
     assert summary["teacher"] is not None
     # a partial study renders its missing rows as "not run"
     partial = A.summarise(A.paper_study(A.QUICK_BUDGET), {k: results[k] for k in ("full", "kpt_head")})

@@ -67,6 +67,8 @@ Group = Literal["table2", "seq_len", "backbone", "als_curve"]
 METRICS: dict[str, str] = {"overall": "test/mpjpe", "wrists": "test/mpjpe/wrists", "legs": "test/mpjpe/legs",
                            "mpjve": "test/mpjve"}
 TEACHER = "teacher"
+#: The no-image reference row: the mean training pose (headset frame) predicted for every frame; no training.
+MEAN_POSE = "mean_pose"
 
 
 # ------------------------------------------------------------------------------------------------ the paper
@@ -163,15 +165,23 @@ class Budget:
                 **dict(self.extra_overrides)}
 
 
-#: ~20 minutes on 2 CPU cores (13 runs): the real ResNet-18 / MobileNetV4-S at 64x96, 8-frame clips, 30 steps, one
-#: seed. A smoke test of the whole study: at 30 steps most rows are expected to come out "within noise".
-QUICK_BUDGET = Budget(steps=30, teacher_steps=60, teacher_backbone="resnet18", other_backbone="mobilenetv4_conv_small",
-                      clip_len=8, stride=8, sequence_length=32, train_sequences=4, test_sequences=2,
-                      unlabeled_sequences=4, als_pool_sizes=(0, 2, 4), batch_size=2, eval_batch_size=4,
-                      warmup_steps=5, seeds=(0,))
-#: 3 seeds x 14 runs: 16-frame clips, 200 steps, ResNet-50 teacher (400 steps) and backbone row. Estimated from
-#: per-step timings (not a finished run): roughly 2-3 hours per seed on 2 CPU cores, minutes on one GPU.
-DEFAULT_BUDGET = Budget()
+#: The CPU study (3 seeds). ``epfv2-tiny``'s decoder and heads (C = 32, 1 + 1 layers) with timm's ``test_resnet``
+#: (stride 16) on the rig's 4 views at 64x96, 8-frame clips, 400 steps at batch 2, 32 labeled / 64 unlabeled / 6 test
+#: sequences of 32 frames. Why not ResNet-18: from random init (no ImageNet weights offline) a ResNet-18 EPFv2 stayed
+#: at the mean-pose baseline (~20 cm) for 300 steps at 64x96, with 4 or 48 training sequences, while this model
+#: reaches ~13 cm in 750 steps (probe runs in this session, written up in the README); a study of models that have
+#: not left the mean pose measures nothing. The teacher is the same model trained twice as long on the labeled split;
+#: the larger backbone of the backbone row is ResNet-18 (its first three stages, stride 16).
+DEFAULT_BUDGET = Budget(arch="epfv2-tiny", steps=400, teacher_steps=800, teacher_backbone="test_resnet",
+                        other_backbone="resnet18", image_size=(64, 96), clip_len=8, short_clip_len=2, stride=8,
+                        sequence_length=32, train_sequences=32, test_sequences=6, unlabeled_sequences=64,
+                        als_pool_sizes=(0, 16, 64), batch_size=2, eval_batch_size=8, lr=2e-3, warmup_steps=20,
+                        seeds=(0, 1, 2), extra_overrides=(("num_views", 4),))
+#: The smoke study: the same model and data sizes as the default, one seed, 120 steps (teacher 240), 16 labeled /
+#: 16 unlabeled sequences, pools 0 / 8 / 16. At 120 steps the rows are not expected to separate; it checks the
+#: whole pipeline end to end.
+QUICK_BUDGET = dataclasses.replace(DEFAULT_BUDGET, steps=120, teacher_steps=240, train_sequences=16,
+                                   test_sequences=4, unlabeled_sequences=16, als_pool_sizes=(0, 8, 16), seeds=(0,))
 
 
 # ------------------------------------------------------------------------------------------------ variants
@@ -229,6 +239,7 @@ def paper_study(budget: Budget = DEFAULT_BUDGET) -> Study:
     """The study of the module docstring under ``budget``."""
     b = budget
     rows = [
+        Variant(MEAN_POSE, "mean training pose (no image, no training)", "table2", reference=None),
         Variant("full", "EPFv2 w/o ALS (full model)", "table2", reference=None),
         Variant("kpt_head", "use kpt head", "table2", (("heads__refine", "kpt"),), paper_direction="worse"),
         Variant("no_temporal", "w/o temporal attention", "table2", (("decoder__temporal", False),),
@@ -327,7 +338,8 @@ def run_specs(study: Study, out: str | Path) -> list[RunSpec]:
         for v in study.variants:
             clip = v.clip_len or b.clip_len
             batch = max(1, b.batch_size * b.clip_len // clip)  # equal frames per step
-            specs.append(RunSpec(variant=v.name, overrides=v.model_overrides(b), steps=b.steps, clip_len=clip,
+            steps = 0 if v.name == MEAN_POSE else b.steps
+            specs.append(RunSpec(variant=v.name, overrides=v.model_overrides(b), steps=steps, clip_len=clip,
                                  batch_size=batch, als=v.als, teacher_dir=teacher_dir if v.als else None, **common))
     return specs
 
@@ -407,6 +419,8 @@ def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, flo
                            stride=min(spec.stride, spec.clip_len), sequence_length=spec.sequence_length,
                            train_sequences=spec.train_sequences, val_sequences=1, test_sequences=spec.test_sequences,
                            unlabeled_sequences=spec.als.unlabeled_sequences if spec.als else 0, seed=spec.data_seed)
+    if spec.variant == MEAN_POSE:
+        return _mean_pose_metrics(shared(config=data, batch_size=spec.batch_size), spec.eval_clip_len)
     kwargs = dict(arch=spec.arch, overrides=dict(spec.overrides), metric_units="cm", recipe=f"ablation:{spec.variant}",
                   optim=OptimConfig(lr=spec.lr, warmup_steps=spec.warmup_steps))
     if spec.als is not None:
@@ -431,6 +445,44 @@ def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, flo
     if spec.publish_dir is not None:
         _publish(module.model, dm.default_rig, Path(spec.publish_dir), spec, metrics)
     return metrics
+
+
+def _mean_pose_metrics(dm, eval_clip_len: int) -> dict[str, float]:
+    """Test metrics (cm) of predicting the mean training pose (headset frame, valid joints only) for every frame: the
+    floor a model must beat before its numbers say anything about the images."""
+    import torch
+
+    from epfv2_zoo.metrics import PoseMetrics
+
+    train = dm.dataset("train")
+    total, count = None, None
+    for i in range(len(train)):
+        clip = train[i]
+        valid = clip.joint_valid if clip.joint_valid is not None else torch.ones(clip.joints_headset.shape[:-1],
+                                                                                 dtype=torch.bool)
+        w = valid.to(clip.joints_headset.dtype)[..., None]
+        part = (clip.joints_headset * w).flatten(0, -3).sum(0)
+        n = w.flatten(0, -3).sum(0)
+        total, count = (part, n) if total is None else (total + part, count + n)
+    mean_pose = total / count.clamp_min(1)
+    test_cfg = dataclasses.replace(dm.config, clip_len=eval_clip_len, stride=eval_clip_len, unlabeled_sequences=0)
+    test = type(dm)(config=test_cfg, batch_size=1).dataset("test")
+    metrics = PoseMetrics.from_skeleton(_skeleton(), units="cm")
+    for i in range(len(test)):
+        clip = test[i]
+        target = clip.joints_headset[None] if clip.joints_headset.dim() == 3 else clip.joints_headset
+        pred = mean_pose.expand_as(target)
+        jv = None if clip.joint_valid is None else clip.joint_valid.reshape(target.shape[:-1])
+        fv = None if clip.frame_valid is None else clip.frame_valid.reshape(target.shape[:2])
+        metrics.update(pred, target, jv, fv)
+    values = {k: float(v) for k, v in metrics.compute().items()}
+    return {k: values[v.removeprefix("test/")] for k, v in METRICS.items()}
+
+
+def _skeleton():
+    from epfv2_zoo.body import EGOBODY3M_SKELETON
+
+    return EGOBODY3M_SKELETON
 
 
 #: Synthetic datasets shared by every run of the process: ``(config of that split only, split) -> dataset``.
@@ -651,6 +703,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only", nargs="+", default=None, metavar="VARIANT", help="run only these variants")
     parser.add_argument("--report-only", action="store_true", help="only rebuild the report from finished runs")
     parser.add_argument("--accelerator", default="cpu", help="Lightning accelerator of every run (cpu, gpu, auto)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch CPU threads of this process (two 1-thread processes on different --seeds train "
+                             "~1.4x faster in total than one 2-thread process on 2 cores)")
     parser.add_argument("--list", action="store_true", help="list the variants and their overrides, then exit")
 
 
@@ -666,6 +721,10 @@ def study_from_args(args: argparse.Namespace) -> Study:
 
 def run(args: argparse.Namespace) -> int:
     study = study_from_args(args)
+    if getattr(args, "threads", None):
+        import torch
+
+        torch.set_num_threads(int(args.threads))
     if args.list:
         for v in study.variants:
             extra = f", clip_len={v.clip_len}" if v.clip_len else ""
