@@ -7,61 +7,92 @@ Starts from a trained 4-camera model (a published folder or name), adapts it to 
 * fine-tuned: the adapted model trained with recipes/synthetic_finetune_headset_b.yaml;
 * from scratch: the same recipe and budget with random initialisation.
 
+Fine-tuned and from-scratch runs are repeated for every ``--seeds`` value (weights of the new parts, data order,
+augmentation); the table gives mean ± sample std over seeds. ``--set`` passes extra LightningCLI arguments to every
+fit and test call (e.g. another architecture or image size; see the README for the command that produced its table).
+
 Run: ``.venv/bin/python benchmarks/finetune_headset_b.py --init-from runs/published/synthetic_r18 [--steps 150]``
-Prints one table (cm, headset frame) and writes it to ``--out`` as JSON.
+Prints one table (cm, headset frame) and writes every run and the table to ``--out`` as JSON.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 RECIPE = str(Path(__file__).resolve().parents[1] / "recipes" / "synthetic_finetune_headset_b.yaml")
 KEYS = ("mpjpe", "mpjve", "pa_mpjpe", "mpjpe/wrists", "mpjpe/legs", "mpjpe/feet")
+QUIET = ["--trainer.logger", "false", "--trainer.enable_progress_bar", "false",
+         "--trainer.enable_model_summary", "false"]
 
 
-def _test(init_from: str | None, ckpt: str | None, root: Path) -> dict[str, float]:
+def _init(init_from: str | None) -> list[str]:
+    return ["--model.init_args.init_from", "null" if init_from is None else init_from]
+
+
+def _test(init_from: str | None, ckpt: str | None, root: Path, extra: list[str]) -> dict[str, float]:
     from epfv2_zoo.train.cli import lightning_cli
 
-    args = ["test", "--config", RECIPE, "--trainer.logger", "false", "--trainer.enable_progress_bar", "false",
-            "--trainer.limit_test_batches", "null", f"--trainer.callbacks.dirpath={root / 'ckpt'}",
-            "--model.init_args.init_from", "null" if init_from is None else init_from]
+    args = ["test", "--config", RECIPE, *QUIET, "--trainer.limit_test_batches", "null",
+            f"--trainer.callbacks.dirpath={root / 'ckpt'}", *_init(init_from), *extra]
     if ckpt:
         args += ["--ckpt_path", ckpt]
     metrics = lightning_cli(args).trainer.callback_metrics
     return {k: float(metrics[f"test/{k}"]) for k in KEYS}
 
 
-def _fit(init_from: str | None, steps: int, root: Path) -> str:
+def _fit(init_from: str | None, steps: int, seed: int, root: Path, extra: list[str]) -> str:
     from epfv2_zoo.train.cli import lightning_cli
 
-    lightning_cli(["fit", "--config", RECIPE, "--trainer.max_steps", str(steps), "--trainer.default_root_dir", str(root),
-          f"--trainer.callbacks.dirpath={root / 'ckpt'}", "--trainer.enable_progress_bar", "false",
-          "--trainer.val_check_interval", str(steps),
-          "--model.init_args.init_from", "null" if init_from is None else init_from])
+    lightning_cli(["fit", "--config", RECIPE, *QUIET, "--seed_everything", str(seed), "--trainer.max_steps", str(steps),
+                   "--trainer.default_root_dir", str(root), f"--trainer.callbacks.dirpath={root / 'ckpt'}",
+                   "--trainer.val_check_interval", str(steps), *_init(init_from), *extra])
     return str(root / "ckpt" / "last.ckpt")
 
 
-def main() -> None:
+def _stats(values: list[float]) -> str:
+    mean = sum(values) / len(values)
+    if len(values) < 2:
+        return f"{mean:.2f}"
+    std = math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1))
+    return f"{mean:.2f} ± {std:.2f}"
+
+
+def table(rows: dict[str, list[dict[str, float]]]) -> str:
+    """Markdown table: one row per model, mean ± std over its runs for every metric of ``KEYS``."""
+    lines = ["| model | runs | " + " | ".join(KEYS) + " |", "|" + "---|" * (len(KEYS) + 2)]
+    lines += [f"| {name} | {len(runs)} | " + " | ".join(_stats([r[k] for r in runs]) for k in KEYS) + " |"
+              for name, runs in rows.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--init-from", required=True, help="trained 4-camera model: published folder or name")
     parser.add_argument("--steps", type=int, default=150)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--root", default="runs/finetune_headset_b")
     parser.add_argument("--out", default="runs/finetune_headset_b/results.json")
-    args = parser.parse_args()
-    root = Path(args.root)
-    rows = {"zero-shot (adapted, no training)": _test(args.init_from, None, root / "zero_shot")}
-    rows[f"fine-tuned ({args.steps} steps)"] = _test(args.init_from, _fit(args.init_from, args.steps, root / "ft"),
-                                                     root / "ft")
-    rows[f"from scratch ({args.steps} steps)"] = _test(None, _fit(None, args.steps, root / "scratch"),
-                                                       root / "scratch")
-    header = "| model | " + " | ".join(KEYS) + " |"
-    lines = [header, "|" + "---|" * (len(KEYS) + 1)]
-    lines += [f"| {name} | " + " | ".join(f"{v[k]:.2f}" for k in KEYS) + " |" for name, v in rows.items()]
-    print("\nheadset-B test split (3 Kannala-Brandt cameras), cm:\n" + "\n".join(lines))
+    parser.add_argument("--set", nargs=argparse.REMAINDER, default=[],
+                        help="extra LightningCLI arguments for every call (must come last)")
+    args = parser.parse_args(argv)
+    root, extra = Path(args.root), list(args.set)
+    rows: dict[str, list[dict[str, float]]] = {
+        "zero-shot (adapted, no training)": [_test(args.init_from, None, root / "zero_shot", extra)]}
+    ft, scratch = f"fine-tuned ({args.steps} steps)", f"from scratch ({args.steps} steps)"
+    for seed in args.seeds:
+        run = root / f"seed{seed}"
+        rows.setdefault(ft, []).append(
+            _test(args.init_from, _fit(args.init_from, args.steps, seed, run / "ft", extra), run / "ft", extra))
+        rows.setdefault(scratch, []).append(
+            _test(None, _fit(None, args.steps, seed, run / "scratch", extra), run / "scratch", extra))
+    text = table(rows)
+    print(f"\nheadset-B test split (3 Kannala-Brandt cameras), cm, seeds {args.seeds}:\n" + text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(rows, indent=2) + "\n")
+    Path(args.out).write_text(json.dumps({"init_from": args.init_from, "steps": args.steps, "seeds": args.seeds,
+                                          "set": extra, "runs": rows, "table": text}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,50 @@
+"""benchmarks/finetune_headset_b.py end to end on micro data: zero-shot, fine-tuned and from-scratch runs over two
+seeds through the real CLI, a table of mean ± std, and the JSON record."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SIZE = {"image_size": [64, 96], "backbone__image_size": [64, 96]}
+
+
+def _benchmark():
+    spec = importlib.util.spec_from_file_location("finetune_headset_b", REPO / "benchmarks" / "finetune_headset_b.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_table_gives_mean_and_sample_std():
+    bench = _benchmark()
+    runs = [{k: 1.0 for k in bench.KEYS}, {k: 3.0 for k in bench.KEYS}]
+    text = bench.table({"a": runs, "b": runs[:1]})
+    assert "| a | 2 | 2.00 ± 1.41 |" in text and "| b | 1 | 1.00 |" in text
+
+
+def test_micro_finetune_benchmark(tmp_path):
+    from epfv2_zoo.data.synthetic import default_rig
+    from epfv2_zoo.hub import publish_model
+    from epfv2_zoo.models.registry import create_model
+
+    base = publish_model(create_model("epfv2-tiny", num_views=4, **SIZE), default_rig((64, 96)), tmp_path / "base",
+                         "test-base", training_data="random weights (test)").path
+    out = tmp_path / "results.json"
+    _benchmark().main(["--init-from", str(base), "--steps", "2", "--seeds", "0", "1", "--root", str(tmp_path / "r"),
+                       "--out", str(out), "--set", "--model.init_args.arch", "epfv2-tiny",
+                       "--model.init_args.overrides", json.dumps({**SIZE, "num_views": 3}),
+                       "--data", str(REPO / "tests" / "fixtures" / "smoke_data.yaml"),
+                       "--data.init_args.train_split", "headset_b_train", "--data.init_args.val_split",
+                       "headset_b_test", "--data.init_args.test_split", "headset_b_test"])
+    record = json.loads(out.read_text())
+    assert record["seeds"] == [0, 1] and record["steps"] == 2
+    assert [len(v) for v in record["runs"].values()] == [1, 2, 2]
+    ft = record["runs"]["fine-tuned (2 steps)"]
+    assert ft[0] != ft[1]  # the seed changes the run
+    for runs in record["runs"].values():
+        for r in runs:
+            assert all(v == v and 0 < v < 1e4 for v in r.values())  # finite cm values
+    assert "± " in record["table"] and (tmp_path / "r" / "seed1" / "scratch" / "ckpt" / "last.ckpt").exists()
