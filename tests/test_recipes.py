@@ -20,6 +20,7 @@ SIZE = {"image_size": [64, 96], "backbone__image_size": [64, 96]}
 FAST_DEV_RUN = {
     "synthetic_tiny": ("smoke_data", {}, []),
     "synthetic_r18": ("smoke_data", SIZE, []),
+    "synthetic_small": ("smoke_data", {}, []),
     "synthetic_mnv4s": ("smoke_data", SIZE, []),
     "synthetic_teacher_r50": ("smoke_data", SIZE, []),
     "synthetic_sf": ("smoke_data", SIZE, []),
