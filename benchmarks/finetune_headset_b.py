@@ -9,7 +9,8 @@ Starts from a trained 4-camera model (a published folder or name), adapts it to 
 
 Fine-tuned and from-scratch runs are repeated for every ``--seeds`` value (weights of the new parts, data order,
 augmentation); the table gives mean ± sample std over seeds. ``--set`` passes extra LightningCLI arguments to every
-fit and test call (e.g. another architecture or image size; see the README for the command that produced its table).
+fit and test call (e.g. another architecture or image size; see the README for the command that produced its table);
+``--scratch-lr`` gives the from-scratch runs their own learning rate (a fine-tuning rate would handicap them).
 
 Run: ``.venv/bin/python benchmarks/finetune_headset_b.py --init-from runs/published/synthetic_r18 [--steps 150]``
 Prints one table (cm, headset frame) and writes every run and the table to ``--out`` as JSON.
@@ -73,12 +74,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--init-from", required=True, help="trained 4-camera model: published folder or name")
     parser.add_argument("--steps", type=int, default=150)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--scratch-lr", type=float, default=None,
+                        help="learning rate of the from-scratch runs (default: the recipe's fine-tuning rate)")
     parser.add_argument("--root", default="runs/finetune_headset_b")
     parser.add_argument("--out", default="runs/finetune_headset_b/results.json")
     parser.add_argument("--set", nargs=argparse.REMAINDER, default=[],
                         help="extra LightningCLI arguments for every call (must come last)")
     args = parser.parse_args(argv)
     root, extra = Path(args.root), list(args.set)
+    scratch_extra = extra + (["--model.init_args.optim.lr", str(args.scratch_lr)] if args.scratch_lr else [])
     rows: dict[str, list[dict[str, float]]] = {
         "zero-shot (adapted, no training)": [_test(args.init_from, None, root / "zero_shot", extra)]}
     ft, scratch = f"fine-tuned ({args.steps} steps)", f"from scratch ({args.steps} steps)"
@@ -87,12 +91,12 @@ def main(argv: list[str] | None = None) -> None:
         rows.setdefault(ft, []).append(
             _test(args.init_from, _fit(args.init_from, args.steps, seed, run / "ft", extra), run / "ft", extra))
         rows.setdefault(scratch, []).append(
-            _test(None, _fit(None, args.steps, seed, run / "scratch", extra), run / "scratch", extra))
+            _test(None, _fit(None, args.steps, seed, run / "scratch", scratch_extra), run / "scratch", scratch_extra))
     text = table(rows)
     print(f"\nheadset-B test split (3 Kannala-Brandt cameras), cm, seeds {args.seeds}:\n" + text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps({"init_from": args.init_from, "steps": args.steps, "seeds": args.seeds,
-                                          "set": extra, "runs": rows, "table": text}, indent=2) + "\n")
+                                          "set": extra, "scratch_lr": args.scratch_lr, "runs": rows, "table": text}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -33,14 +33,15 @@ def test_micro_finetune_benchmark(tmp_path):
     base = publish_model(create_model("epfv2-tiny", num_views=4, **SIZE), default_rig((64, 96)), tmp_path / "base",
                          "test-base", training_data="random weights (test)").path
     out = tmp_path / "results.json"
-    _benchmark().main(["--init-from", str(base), "--steps", "2", "--seeds", "0", "1", "--root", str(tmp_path / "r"),
+    _benchmark().main(["--init-from", str(base), "--steps", "2", "--seeds", "0", "1", "--scratch-lr", "0.002",
+                       "--root", str(tmp_path / "r"),
                        "--out", str(out), "--set", "--model.init_args.arch", "epfv2-tiny",
                        "--model.init_args.overrides", json.dumps({**SIZE, "num_views": 3}),
                        "--data", str(REPO / "tests" / "fixtures" / "smoke_data.yaml"),
                        "--data.init_args.train_split", "headset_b_train", "--data.init_args.val_split",
                        "headset_b_test", "--data.init_args.test_split", "headset_b_test"])
     record = json.loads(out.read_text())
-    assert record["seeds"] == [0, 1] and record["steps"] == 2
+    assert record["seeds"] == [0, 1] and record["steps"] == 2 and record["scratch_lr"] == 0.002
     assert [len(v) for v in record["runs"].values()] == [1, 2, 2]
     ft = record["runs"]["fine-tuned (2 steps)"]
     assert ft[0] != ft[1]  # the seed changes the run
