@@ -49,3 +49,11 @@ def test_micro_finetune_benchmark(tmp_path):
         for r in runs:
             assert all(v == v and 0 < v < 1e4 for v in r.values())  # finite cm values
     assert "± " in record["table"] and (tmp_path / "r" / "seed1" / "scratch" / "ckpt" / "last.ckpt").exists()
+    import torch
+
+    def lr(kind: str, seed: int) -> float:
+        ckpt = torch.load(tmp_path / "r" / f"seed{seed}" / kind / "ckpt" / "last.ckpt", map_location="cpu",
+                          weights_only=False)
+        return ckpt["hyper_parameters"]["optim"]["lr"]
+
+    assert lr("scratch", 1) == 0.002 and lr("ft", 1) == 0.0005  # --scratch-lr reaches only the scratch runs
