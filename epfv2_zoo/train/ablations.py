@@ -448,41 +448,14 @@ def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, flo
 
 
 def _mean_pose_metrics(dm, eval_clip_len: int) -> dict[str, float]:
-    """Test metrics (cm) of predicting the mean training pose (headset frame, valid joints only) for every frame: the
-    floor a model must beat before its numbers say anything about the images."""
-    import torch
+    """The mean-training-pose baseline (:mod:`epfv2_zoo.train.baseline`) on the study's test clips, in cm."""
+    from epfv2_zoo.body import EGOBODY3M_SKELETON
+    from epfv2_zoo.train.baseline import mean_pose_metrics
 
-    from epfv2_zoo.metrics import PoseMetrics
-
-    train = dm.dataset("train")
-    total, count = None, None
-    for i in range(len(train)):
-        clip = train[i]
-        valid = clip.joint_valid if clip.joint_valid is not None else torch.ones(clip.joints_headset.shape[:-1],
-                                                                                 dtype=torch.bool)
-        w = valid.to(clip.joints_headset.dtype)[..., None]
-        part = (clip.joints_headset * w).flatten(0, -3).sum(0)
-        n = w.flatten(0, -3).sum(0)
-        total, count = (part, n) if total is None else (total + part, count + n)
-    mean_pose = total / count.clamp_min(1)
     test_cfg = dataclasses.replace(dm.config, clip_len=eval_clip_len, stride=eval_clip_len, unlabeled_sequences=0)
     test = type(dm)(config=test_cfg, batch_size=1).dataset("test")
-    metrics = PoseMetrics.from_skeleton(_skeleton(), units="cm")
-    for i in range(len(test)):
-        clip = test[i]
-        target = clip.joints_headset[None] if clip.joints_headset.dim() == 3 else clip.joints_headset
-        pred = mean_pose.expand_as(target)
-        jv = None if clip.joint_valid is None else clip.joint_valid.reshape(target.shape[:-1])
-        fv = None if clip.frame_valid is None else clip.frame_valid.reshape(target.shape[:2])
-        metrics.update(pred, target, jv, fv)
-    values = {k: float(v) for k, v in metrics.compute().items()}
+    values = mean_pose_metrics(dm.dataset("train"), test, EGOBODY3M_SKELETON, units="cm")
     return {k: values[v.removeprefix("test/")] for k, v in METRICS.items()}
-
-
-def _skeleton():
-    from epfv2_zoo.body import EGOBODY3M_SKELETON
-
-    return EGOBODY3M_SKELETON
 
 
 #: Synthetic datasets shared by every run of the process: ``(config of that split only, split) -> dataset``.

@@ -1,0 +1,53 @@
+"""The mean-pose baseline: the mean of the valid training labels, scored like a model, and its recipe command."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+import torch
+
+from epfv2_zoo.body import EGOBODY3M_SKELETON
+from epfv2_zoo.train.baseline import mean_pose_metrics, mean_training_pose
+
+REPO = Path(__file__).resolve().parents[1]
+J = EGOBODY3M_SKELETON.num_joints
+
+
+def _clip(joints, joint_valid=None, frame_valid=None):
+    return SimpleNamespace(joints_headset=joints, joint_valid=joint_valid, frame_valid=frame_valid)
+
+
+def test_mean_training_pose_uses_only_valid_labels():
+    a = torch.zeros(2, J, 3)
+    b = torch.ones(2, J, 3)
+    bad = torch.full((1, J, 3), float("nan"))
+    jv = torch.ones(1, J, dtype=torch.bool)
+    mean = mean_training_pose([_clip(a), _clip(b), _clip(bad, joint_valid=~jv), _clip(bad, jv, torch.tensor([False]))])
+    assert torch.allclose(mean, torch.full((J, 3), 0.5))
+    with pytest.raises(ValueError, match="no valid label"):
+        mean_training_pose([_clip(bad, joint_valid=~jv)])
+
+
+def test_mean_pose_metrics_equal_the_hand_computed_error():
+    g = torch.Generator().manual_seed(0)
+    train = [_clip(torch.randn(4, J, 3, generator=g)) for _ in range(3)]
+    test = [_clip(torch.randn(4, J, 3, generator=g)) for _ in range(2)]
+    mean = torch.cat([c.joints_headset for c in train]).mean(0)
+    expected = torch.cat([(c.joints_headset - mean).norm(dim=-1) for c in test]).mean() * 100
+    values = mean_pose_metrics(train, test, EGOBODY3M_SKELETON, units="cm")
+    assert values["mpjpe"] == pytest.approx(float(expected), rel=1e-5)
+    speed = torch.cat([(c.joints_headset[1:] - c.joints_headset[:-1]).norm(dim=-1) for c in test]).mean() * 100
+    assert values["mpjve"] == pytest.approx(float(speed), rel=1e-5)  # a static prediction: MPJVE = the GT speed
+    assert {"mpjpe/wrists", "mpjpe/legs"} <= set(values)
+
+
+def test_mean_pose_command_on_a_recipe(capsys):
+    spec = importlib.util.spec_from_file_location("mean_pose", REPO / "benchmarks" / "mean_pose.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    values = module.main(["--config", str(REPO / "recipes" / "synthetic_tiny.yaml"), "--data",
+                          str(REPO / "tests" / "fixtures" / "smoke_data.yaml")])
+    assert 0 < values["mpjpe"] < 200 and "mean-pose baseline on the test split (cm)" in capsys.readouterr().out
