@@ -12,7 +12,8 @@ augmentation); the table gives mean ± sample std over seeds. ``--set`` passes e
 fit and test call (e.g. another architecture or image size; see the README for the command that produced its table);
 ``--scratch-lr`` gives the from-scratch runs their own learning rate (a fine-tuning rate would handicap them).
 
-Run: ``.venv/bin/python benchmarks/finetune_headset_b.py --init-from runs/published/synthetic_r18 [--steps 150]``
+Run: ``.venv/bin/python benchmarks/finetune_headset_b.py --init-from runs/published/synthetic_r18 [--steps 150]``, or
+with ``--recipe recipes/synthetic_finetune_headset_b_small.yaml`` for the CPU-sized model.
 Prints one table (cm, headset frame) and writes every run and the table to ``--out`` as JSON.
 """
 
@@ -34,10 +35,11 @@ def _init(init_from: str | None) -> list[str]:
 
 
 def _test(init_from: str | None, ckpt: str | None, root: Path, extra: list[str]) -> dict[str, float]:
+    """``extra`` = ``["--config", recipe, *more]``: the recipe comes first, so the arguments after it win."""
     from epfv2_zoo.train.cli import lightning_cli
 
-    args = ["test", "--config", RECIPE, *QUIET, "--trainer.limit_test_batches", "null",
-            f"--trainer.callbacks.dirpath={root / 'ckpt'}", *_init(init_from), *extra]
+    args = ["test", *extra[:2], *QUIET, "--trainer.limit_test_batches", "null",
+            f"--trainer.callbacks.dirpath={root / 'ckpt'}", *_init(init_from), *extra[2:]]
     if ckpt:
         args += ["--ckpt_path", ckpt]
     metrics = lightning_cli(args).trainer.callback_metrics
@@ -47,9 +49,9 @@ def _test(init_from: str | None, ckpt: str | None, root: Path, extra: list[str])
 def _fit(init_from: str | None, steps: int, seed: int, root: Path, extra: list[str]) -> str:
     from epfv2_zoo.train.cli import lightning_cli
 
-    lightning_cli(["fit", "--config", RECIPE, *QUIET, "--seed_everything", str(seed), "--trainer.max_steps", str(steps),
+    lightning_cli(["fit", *extra[:2], *QUIET, "--seed_everything", str(seed), "--trainer.max_steps", str(steps),
                    "--trainer.default_root_dir", str(root), f"--trainer.callbacks.dirpath={root / 'ckpt'}",
-                   "--trainer.val_check_interval", str(steps), *_init(init_from), *extra])
+                   "--trainer.val_check_interval", str(steps), *_init(init_from), *extra[2:]])
     return str(root / "ckpt" / "last.ckpt")
 
 
@@ -72,6 +74,7 @@ def table(rows: dict[str, list[dict[str, float]]]) -> str:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--init-from", required=True, help="trained 4-camera model: published folder or name")
+    parser.add_argument("--recipe", default=RECIPE, help="the fine-tuning recipe (default: synthetic_finetune_headset_b)")
     parser.add_argument("--steps", type=int, default=150)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--scratch-lr", type=float, default=None,
@@ -81,7 +84,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--set", nargs=argparse.REMAINDER, default=[],
                         help="extra LightningCLI arguments for every call (must come last)")
     args = parser.parse_args(argv)
-    root, extra = Path(args.root), list(args.set)
+    root, extra = Path(args.root), ["--config", args.recipe, *args.set]
     scratch_extra = extra + (["--model.init_args.optim.lr", str(args.scratch_lr)] if args.scratch_lr else [])
     rows: dict[str, list[dict[str, float]]] = {
         "zero-shot (adapted, no training)": [_test(args.init_from, None, root / "zero_shot", extra)]}
@@ -96,7 +99,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"\nheadset-B test split (3 Kannala-Brandt cameras), cm, seeds {args.seeds}:\n" + text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps({"init_from": args.init_from, "steps": args.steps, "seeds": args.seeds,
-                                          "set": extra, "scratch_lr": args.scratch_lr, "runs": rows, "table": text}, indent=2) + "\n")
+                                          "recipe": args.recipe, "set": list(args.set), "scratch_lr": args.scratch_lr, "runs": rows, "table": text}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -30,13 +30,12 @@ def test_micro_finetune_benchmark(tmp_path):
     from epfv2_zoo.hub import publish_model
     from epfv2_zoo.models.registry import create_model
 
-    base = publish_model(create_model("epfv2-tiny", num_views=4, **SIZE), default_rig((64, 96)), tmp_path / "base",
-                         "test-base", training_data="random weights (test)").path
+    base = publish_model(create_model("epfv2-tiny", num_views=4, decoder__window=8, **SIZE), default_rig((64, 96)),
+                         tmp_path / "base", "test-base", training_data="random weights (test)").path
     out = tmp_path / "results.json"
     _benchmark().main(["--init-from", str(base), "--steps", "2", "--seeds", "0", "1", "--scratch-lr", "0.002",
-                       "--root", str(tmp_path / "r"),
-                       "--out", str(out), "--set", "--model.init_args.arch", "epfv2-tiny",
-                       "--model.init_args.overrides", json.dumps({**SIZE, "num_views": 3}),
+                       "--recipe", str(REPO / "recipes" / "synthetic_finetune_headset_b_small.yaml"),
+                       "--root", str(tmp_path / "r"), "--out", str(out), "--set",
                        "--data", str(REPO / "tests" / "fixtures" / "smoke_data.yaml"),
                        "--data.init_args.train_split", "headset_b_train", "--data.init_args.val_split",
                        "headset_b_test", "--data.init_args.test_split", "headset_b_test"])
@@ -54,6 +53,7 @@ def test_micro_finetune_benchmark(tmp_path):
     def lr(kind: str, seed: int) -> float:
         ckpt = torch.load(tmp_path / "r" / f"seed{seed}" / kind / "ckpt" / "last.ckpt", map_location="cpu",
                           weights_only=False)
+        assert ckpt["global_step"] == 2  # --steps wins over the recipe's max_steps
         return ckpt["hyper_parameters"]["optim"]["lr"]
 
     assert lr("scratch", 1) == 0.002 and lr("ft", 1) == 0.0005  # --scratch-lr reaches only the scratch runs

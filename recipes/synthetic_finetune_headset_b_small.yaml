@@ -1,0 +1,59 @@
+# Fine-tuning recipes/synthetic_small.yaml's model on the synthetic 3-camera headset-B (Kannala-Brandt cameras,
+# placed differently from the default rig's 4 Double Sphere cameras): the CPU-sized counterpart of
+# recipes/synthetic_finetune_headset_b.yaml (same budget and data, the small model at 64x96). The camera embeddings
+# and the V*C -> C fusion are adapted to 3 views (epfv2_zoo/models/adapt.py). Start from the published small model:
+#   epfv2 fit  --config recipes/synthetic_small.yaml
+#   epfv2 publish runs/synthetic_small/checkpoints/last.ckpt --name synthetic-small --out runs/published/synthetic_small
+#   epfv2 fit  --config recipes/synthetic_finetune_headset_b_small.yaml
+seed_everything: 0
+trainer:
+  max_steps: 150                   # a short fine-tuning budget
+  max_time: "00:00:15:00"
+  accelerator: cpu
+  devices: 1
+  gradient_clip_val: 1.0
+  log_every_n_steps: 10
+  val_check_interval: 150
+  check_val_every_n_epoch: null
+  limit_val_batches: 8
+  deterministic: true
+  default_root_dir: runs/synthetic_finetune_headset_b_small
+  callbacks:
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        dirpath: runs/synthetic_finetune_headset_b_small/checkpoints   # fixed folder, so `--ckpt_path last` and the docs find it
+        save_last: true
+model:
+  class_path: epfv2_zoo.train.supervised.EPFv2Supervised
+  init_args:
+    arch: epfv2-tiny
+    init_from: runs/published/synthetic_small   # the starting weights (name, hf-hub:org/repo@rev or folder); null = from scratch
+    freeze_backbone: false         # true keeps the image encoder fixed (little data)
+    overrides:
+      num_views: 3                 # headset-B's camera count
+      image_size: [64, 96]
+      backbone__image_size: [64, 96]
+      decoder__window: 8           # as in synthetic_small
+    recipe: recipes/synthetic_finetune_headset_b_small.yaml
+    metric_units: cm
+    optim:
+      lr: 0.0005                   # lower than from scratch
+      weight_decay: 0.0005
+      warmup_steps: 20
+      decay: cosine
+data:
+  class_path: epfv2_zoo.train.data.SyntheticDataModule
+  init_args:
+    train_split: headset_b_train   # clips rendered through headset-B
+    val_split: headset_b_test
+    test_split: headset_b_test
+    config:
+      image_size: [64, 96]
+      clip_len: 8
+      stride: 4
+      sequence_length: 96
+      headset_b_train_sequences: 4
+      headset_b_test_sequences: 4
+      seed: 0
+    batch_size: 4
+    eval_batch_size: 8
