@@ -1,9 +1,9 @@
 """The ``epfv2`` console script.
 
 ``fit / validate / test / predict`` go to LightningCLI (the training layer, imported only for them);
-every other subcommand is a zoo command: a module ``epfv2_zoo.commands.<name>`` exposing ``HELP`` (one
-line), ``add_arguments(parser)`` and ``run(args) -> int``. Commands are imported lazily, so
-``epfv2 info`` never pays for Lightning, and ``epfv2 --help`` lists only the commands that exist.
+every other subcommand is a zoo command: a module ``epfv2_zoo.commands.<name>`` exposing
+``add_arguments(parser)`` and ``run(args) -> int``, with its one-line help in :data:`ZOO_COMMANDS`. Only the command
+being run is imported, so ``epfv2 info`` never pays for Lightning and ``epfv2 --help`` imports no command at all.
 """
 
 from __future__ import annotations
@@ -17,8 +17,22 @@ from collections.abc import Sequence
 #: LightningCLI subcommands, handled by ``epfv2_zoo.train.cli``.
 LIGHTNING_COMMANDS = ("fit", "validate", "test", "predict")
 
-#: Zoo subcommands in the order ``--help`` lists them.
-ZOO_COMMANDS = ("demo", "info", "calibrate", "synth", "publish", "export", "bench", "viz")
+#: Zoo subcommands in the order ``--help`` lists them, with their one-line help.
+ZOO_COMMANDS: dict[str, str] = {
+    "demo": "Run the end-to-end demo on the synthetic rig: fetch (or train and publish) a model, stream a sequence, "
+            "report.",
+    "info": "Print a model's parameters per part and FLOPs per frame (torch FLOP counter) beside the paper's figures.",
+    "calibrate": "Fit a camera rig (intrinsics + headset_from_camera per camera) to a dataset's 3D-2D joint pairs.",
+    "synth": "Render synthetic sequences to disk in the EgoBody3M layout (images + JSON + rig + splits), or a preview "
+             "PNG.",
+    "publish": "Turn a training checkpoint into a Hub repo folder (weights, config, rig, model card); optionally push "
+               "it.",
+    "export": "Export a model to ONNX (clip or streaming mode, dynamic batch) and check it against onnxruntime.",
+    "bench": "Run a benchmark: latency (per-frame streaming latency beside the paper's table) or ablations (the "
+             "paper's ablations on the synthetic rig).",
+    "viz": "Draw a prediction file (.npz), or a model run on a synthetic sequence: per-frame summary PNGs "
+           "(views + 3D + uncertainty) and a GIF.",
+}
 
 
 def _module_exists(name: str) -> bool:
@@ -36,7 +50,8 @@ def _lightning_available() -> bool:
     return _module_exists("epfv2_zoo.train.cli")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
+    """The ``epfv2`` parser; only the ``selected`` zoo command's module is imported and given its arguments."""
     parser = argparse.ArgumentParser(
         prog="epfv2",
         description="EgoPoseFormer v2 model zoo: egocentric 3D body tracking from headset cameras.",
@@ -46,8 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
         for name in LIGHTNING_COMMANDS:
             sub.add_parser(name, help=f"LightningCLI {name} (see `epfv2 {name} --help`)", add_help=False)
     for name in _available_zoo_commands():
+        if name != selected:
+            sub.add_parser(name, help=ZOO_COMMANDS[name])
+            continue
         module = importlib.import_module(f"epfv2_zoo.commands.{name}")
-        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        p = sub.add_parser(name, help=ZOO_COMMANDS[name], description=ZOO_COMMANDS[name])
         module.add_arguments(p)
         p.set_defaults(_run=module.run)
     return parser
@@ -59,7 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from epfv2_zoo.train.cli import run_lightning_cli
 
         return run_lightning_cli(argv)
-    parser = build_parser()
+    parser = build_parser(argv[0] if argv and argv[0] in ZOO_COMMANDS else None)
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()

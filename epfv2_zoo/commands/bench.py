@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import importlib
 
-HELP = "Run a benchmark: latency (per-frame streaming latency beside the paper's table) or ablations (the paper's ablations on the synthetic rig)."
 
 #: Benchmark name -> module (``HELP``, ``add_arguments``, ``run``).
 BENCHMARKS: dict[str, str] = {

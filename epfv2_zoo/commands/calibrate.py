@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-HELP = "Fit a camera rig (intrinsics + headset_from_camera per camera) to a dataset's 3D-2D joint pairs."
 
 #: Dataset formats this command reads.
 FORMATS = ("egobody3m",)

@@ -18,7 +18,6 @@ import json
 import time
 from pathlib import Path
 
-HELP = "Run the end-to-end demo on the synthetic rig: fetch (or train and publish) a model, stream a sequence, report."
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_RECIPES = {"epfv2-r18": "synthetic_r18.yaml", "epfv2-mnv4s": "synthetic_mnv4s.yaml"}

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-HELP = "Export a model to ONNX (clip or streaming mode, dynamic batch) and check it against onnxruntime."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

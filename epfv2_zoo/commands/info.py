@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-HELP = "Print a model's parameters per part and FLOPs per frame (torch FLOP counter) beside the paper's figures."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

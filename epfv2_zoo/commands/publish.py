@@ -12,7 +12,6 @@ import argparse
 import json
 from pathlib import Path
 
-HELP = "Turn a training checkpoint into a Hub repo folder (weights, config, rig, model card); optionally push it."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

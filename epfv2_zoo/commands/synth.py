@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-HELP = "Render synthetic sequences to disk in the EgoBody3M layout (images + JSON + rig + splits), or a preview PNG."
 
 FORMATS = ("egobody3m",)
 DEFAULT_IMAGE_SIZE = (96, 120)

@@ -19,8 +19,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-HELP = ("Draw a prediction file (.npz), or a model run on a synthetic sequence: per-frame summary PNGs "
-        "(views + 3D + uncertainty) and a GIF.")
 DATASETS = ("synthetic",)
 
 
