@@ -679,7 +679,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads of this process (two 1-thread processes on different --seeds train "
                              "~1.4x faster in total than one 2-thread process on 2 cores)")
-    parser.add_argument("--list", action="store_true", help="list the variants and their overrides, then exit")
+    parser.add_argument("--list", action="store_true",
+                        help="list the variants, their overrides and the parameters per part of each, then exit")
 
 
 def study_from_args(args: argparse.Namespace) -> Study:
@@ -699,10 +700,17 @@ def run(args: argparse.Namespace) -> int:
 
         torch.set_num_threads(int(args.threads))
     if args.list:
+        from epfv2_zoo.models.registry import create_model
+
         for v in study.variants:
+            if v.name == MEAN_POSE:
+                print(f"{v.name:26s} no model: the mean training pose for every frame")
+                continue
             extra = f", clip_len={v.clip_len}" if v.clip_len else ""
             extra += f", ALS lambda_2={v.als.lambda_2} pool={v.als.unlabeled_sequences}" if v.als else ""
-            print(f"{v.name:28s} {dict(v.overrides)}{extra}")
+            model = create_model(study.budget.arch, **v.model_overrides(study.budget))  # the switch, as built
+            parts = " ".join(f"{k} {sum(p.numel() for p in m.parameters()):,}" for k, m in model.parts.items())
+            print(f"{v.name:26s} {dict(v.overrides)}{extra}\n{'':26s} parameters: {parts}")
         return 0
     if args.report_only:
         results = {}
