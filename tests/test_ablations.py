@@ -108,9 +108,10 @@ def test_table_rendering_and_files(tmp_path):
     assert (tmp_path / "als_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "| Variant | Overall | Wrists | Legs | MPJVE |" in md
     kpt = next(line for line in md.splitlines() if line.startswith("| use kpt head"))
-    assert "4.35 / 6.02 / 7.17 / -" in kpt and "| worse | worse | yes |" in kpt and " ± " in kpt
+    assert "4.35 / 6.02 / 7.17 / -" in kpt and "| worse | worse | yes | 0/3 |" in kpt and " ± " in kpt
     als = next(line for line in md.splitlines() if line.startswith("| + ALS + L_uncertainty |"))
-    assert "4.02 / 4.99 / 6.66 / 0.42" in als and "| better | better | yes |" in als
+    assert "4.02 / 4.99 / 6.66 / 0.42" in als and "| better | better | yes | 3/3 |" in als
+    assert summary["variants"]["als_lunc"]["seeds_better"] == [3, 3] and summary["variants"]["full"]["seeds_better"] is None
     assert "within noise" in md and "inconclusive" in md and "## Sequence length" in md and "## Backbone" in md
     assert "4.17 / 5.74 / 6.91 / 0.42" in md  # the full model's paper row
     assert summary["variants"]["kpt_head"]["metrics"]["overall"]["n"] == 3

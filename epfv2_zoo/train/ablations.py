@@ -553,8 +553,13 @@ def summarise(study: Study, results: dict[str, list[dict[str, Any]]]) -> dict[st
         ref = stats.get(v.reference) if v.reference else None
         verdict = direction(s["overall"], ref["overall"]) if s and ref else None
         paper = PAPER.get(v.name)
+        by_seed = {r["seed"]: r["metrics"]["overall"] for r in results.get(v.name, [])}
+        ref_by_seed = {r["seed"]: r["metrics"]["overall"] for r in results.get(v.reference or "", [])}
+        paired = sorted(set(by_seed) & set(ref_by_seed))
         rows[v.name] = {
             "label": v.label, "group": v.group, "reference": v.reference,
+            # paired by seed (same data order and augmentation): in how many seeds the row beat its reference
+            "seeds_better": [sum(by_seed[k] < ref_by_seed[k] for k in paired), len(paired)] if paired else None,
             "seeds": sorted(r["seed"] for r in results.get(v.name, [])),
             "metrics": {m: dataclasses.asdict(x) for m, x in s.items()} if s else None,
             "paper": dataclasses.asdict(paper) if paper else None, "paper_direction": v.paper_direction,
@@ -591,7 +596,7 @@ def render_markdown(summary: dict[str, Any]) -> str:
              "mean ± std over seeds. Paper: EgoBody3M (Table 2, sequence-length and backbone tables; MPJVE from "
              "Table 1).", ""]
     header = ["Variant", "Overall", "Wrists", "Legs", "MPJVE", "Paper (O / W / L / V)", "vs", "Paper",
-              "Synthetic", "Holds"]
+              "Synthetic", "Holds", "Seeds better"]
     groups = (("table2", "Table 2: components and ALS"), ("seq_len", "Sequence length"),
               ("backbone", "Backbone"), ("als_curve", "ALS curve points"))
     any_star = False
@@ -614,7 +619,8 @@ def render_markdown(summary: dict[str, Any]) -> str:
             ref = r["reference"] or "-"
             cells = [r["label"], _cell(m.get("overall")), _cell(m.get("wrists")), _cell(m.get("legs")),
                      _cell(m.get("mpjve")), paper, ref, r["paper_direction"] or "-", synth,
-                     r["holds"] if name != "full" else "-"]
+                     r["holds"] if name != "full" else "-",
+                     "-" if name == "full" or not r.get("seeds_better") else "{}/{}".format(*r["seeds_better"])]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     if summary["als_curve"]:
@@ -628,7 +634,9 @@ def render_markdown(summary: dict[str, Any]) -> str:
         lines += [f"ALS teacher (backbone `{b['teacher_backbone']}`, {b['teacher_steps']} steps): overall "
                   f"{_cell(t['overall'])} cm.", ""]
     lines += [f"Direction rule: {summary['rule']}; \"vs\" names the reference row, \"Paper\" the paper's direction "
-              "against it, \"Holds\" whether the synthetic rig agrees (inconclusive within noise)."]
+              "against it, \"Holds\" whether the synthetic rig agrees (inconclusive within noise); \"Seeds better\" "
+              "in how many seeds the row had a lower overall MPJPE than its reference run of the same seed (same data "
+              "order)."]
     if any_star:
         lines.append("\\* fewer than 2 seeds: the seed noise is not estimated, only the 1% floor applies.")
     return "\n".join(lines) + "\n"
