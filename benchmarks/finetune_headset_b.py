@@ -85,7 +85,10 @@ def main(argv: list[str] | None = None) -> None:
                         help="extra LightningCLI arguments for every call (must come last)")
     args = parser.parse_args(argv)
     root, extra = Path(args.root), ["--config", args.recipe, *args.set]
-    scratch_extra = extra + (["--model.init_args.optim.lr", str(args.scratch_lr)] if args.scratch_lr else [])
+    # From scratch means every weight trains: a frozen random backbone (--set ... freeze_backbone true) would be no
+    # baseline at all.
+    scratch_extra = extra + ["--model.init_args.freeze_backbone", "false"]
+    scratch_extra += ["--model.init_args.optim.lr", str(args.scratch_lr)] if args.scratch_lr else []
     rows: dict[str, list[dict[str, float]]] = {
         "zero-shot (adapted, no training)": [_test(args.init_from, None, root / "zero_shot", extra)]}
     ft, scratch = f"fine-tuned ({args.steps} steps)", f"from scratch ({args.steps} steps)"

@@ -38,7 +38,8 @@ def test_micro_finetune_benchmark(tmp_path):
                        "--root", str(tmp_path / "r"), "--out", str(out), "--set",
                        "--data", str(REPO / "tests" / "fixtures" / "smoke_data.yaml"),
                        "--data.init_args.train_split", "headset_b_train", "--data.init_args.val_split",
-                       "headset_b_test", "--data.init_args.test_split", "headset_b_test"])
+                       "headset_b_test", "--data.init_args.test_split", "headset_b_test",
+                       "--model.init_args.freeze_backbone", "true"])
     record = json.loads(out.read_text())
     assert record["seeds"] == [0, 1] and record["steps"] == 2 and record["scratch_lr"] == 0.002
     assert [len(v) for v in record["runs"].values()] == [1, 2, 2]
@@ -54,6 +55,7 @@ def test_micro_finetune_benchmark(tmp_path):
         ckpt = torch.load(tmp_path / "r" / f"seed{seed}" / kind / "ckpt" / "last.ckpt", map_location="cpu",
                           weights_only=False)
         assert ckpt["global_step"] == 2  # --steps wins over the recipe's max_steps
+        assert ckpt["hyper_parameters"]["freeze_backbone"] == (kind == "ft")  # scratch always trains its backbone
         return ckpt["hyper_parameters"]["optim"]["lr"]
 
     assert lr("scratch", 1) == 0.002 and lr("ft", 1) == 0.0005  # --scratch-lr reaches only the scratch runs
