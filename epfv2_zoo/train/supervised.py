@@ -12,6 +12,7 @@ trained is saved (a teacher never is).
 from __future__ import annotations
 
 import math
+import re
 from typing import Any, Literal
 
 import lightning as L
@@ -68,6 +69,19 @@ def lr_lambda(cfg: OptimConfig, total_steps: int):
     return f
 
 
+def restrict_trainable(model: nn.Module, patterns: list[str]) -> None:
+    """Freeze every parameter of ``model`` whose name matches none of ``patterns`` (``re.search``); ValueError for a
+    pattern that matches no parameter name (a typo would otherwise freeze the whole network silently)."""
+    names = [n for n, _ in model.named_parameters()]
+    regexes = [re.compile(p) for p in patterns]
+    unused = [r.pattern for r in regexes if not any(r.search(n) for n in names)]
+    if unused:
+        raise ValueError(f"trainable patterns {unused} match no parameter; names look like {names[:4]} ...")
+    for name, p in model.named_parameters():
+        if not any(r.search(name) for r in regexes):
+            p.requires_grad_(False)
+
+
 class EPFv2Supervised(L.LightningModule):
     """Train an EPFv2 architecture on labeled clips.
 
@@ -78,7 +92,10 @@ class EPFv2Supervised(L.LightningModule):
         init_from: start from published weights (name, ``hf-hub:org/repo@rev`` or folder; through ``epfv2_zoo.load``).
         encoder_from: initialise the backbone from an encoder heatmap pre-training checkpoint (strict load,
             explicit prefix remap; ``epfv2_zoo.models.encoder_io``).
-        freeze_backbone: keep the image encoder fixed (fine-tuning on little data).
+        freeze_backbone: keep the image encoder fixed (fine-tuning on little data), its BatchNorm statistics included.
+        trainable: train only the parameters whose name matches one of these regular expressions (``re.search`` on
+            ``model.named_parameters()`` names), e.g. ``["^camera_embedding_", "cross_attn\\.out_proj\\."]`` for the
+            rig-dependent parts only; every pattern must match something. None = all (minus a frozen backbone).
         loss: Eq. 12 weights (``lambda_pos = 1``, ``lambda_jerk = 0.8``).
         schedule: the ``w_d`` and soft-detach schedules.
         optim: AdamW and its learning-rate schedule.
@@ -89,7 +106,8 @@ class EPFv2Supervised(L.LightningModule):
     def __init__(self, arch: str = "epfv2-tiny", overrides: dict[str, Any] | None = None, init_from: str | None = None,
                  encoder_from: str | None = None, freeze_backbone: bool = False, loss: EPFv2LossConfig | None = None,
                  schedule: LossScheduleConfig | None = None, optim: OptimConfig | None = None,
-                 metric_units: Literal["cm", "mm"] = "cm", recipe: str | None = None) -> None:
+                 metric_units: Literal["cm", "mm"] = "cm", recipe: str | None = None,
+                 trainable: list[str] | None = None) -> None:
         super().__init__()
         self.save_hyperparameters()
         self.loss_cfg = loss or EPFv2LossConfig()
@@ -106,6 +124,8 @@ class EPFv2Supervised(L.LightningModule):
         if freeze_backbone:
             for p in self.model.backbone.parameters():
                 p.requires_grad_(False)
+        if trainable is not None:
+            restrict_trainable(self.model, trainable)
         self.rig_dict: dict | None = None
         self.recipe = recipe
         self.val_metrics = PoseMetrics.from_skeleton(self.model.skeleton, units=metric_units, pa_mpjpe=True,
@@ -122,6 +142,17 @@ class EPFv2Supervised(L.LightningModule):
         from epfv2_zoo.models.adapt import adapt_to_config
 
         return adapt_to_config(load(init_from), get_config(arch, **overrides)).train()
+
+    def train(self, mode: bool = True) -> "EPFv2Supervised":
+        """Lightning's train/eval switch; BatchNorm layers whose parameters are all frozen stay in eval mode, so a
+        frozen part keeps its running statistics too (they are weights as much as the affine ones)."""
+        super().train(mode)
+        if mode:
+            for m in self.model.modules():
+                params = list(m.parameters(recurse=False))
+                if isinstance(m, nn.modules.batchnorm._BatchNorm) and params and not any(p.requires_grad for p in params):
+                    m.eval()
+        return self
 
     # ------------------------------------------------------------------------------------------------ schedules
     @property
