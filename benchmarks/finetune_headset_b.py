@@ -79,6 +79,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--scratch-lr", type=float, default=None,
                         help="learning rate of the from-scratch runs (default: the recipe's fine-tuning rate)")
+    parser.add_argument("--no-scratch", action="store_true",
+                        help="skip the from-scratch rows (they do not depend on the fine-tuning settings)")
     parser.add_argument("--root", default="runs/finetune_headset_b")
     parser.add_argument("--out", default="runs/finetune_headset_b/results.json")
     parser.add_argument("--set", nargs=argparse.REMAINDER, default=[],
@@ -96,8 +98,10 @@ def main(argv: list[str] | None = None) -> None:
         run = root / f"seed{seed}"
         rows.setdefault(ft, []).append(
             _test(args.init_from, _fit(args.init_from, args.steps, seed, run / "ft", extra), run / "ft", extra))
-        rows.setdefault(scratch, []).append(
-            _test(None, _fit(None, args.steps, seed, run / "scratch", scratch_extra), run / "scratch", scratch_extra))
+        if not args.no_scratch:
+            rows.setdefault(scratch, []).append(
+                _test(None, _fit(None, args.steps, seed, run / "scratch", scratch_extra), run / "scratch",
+                      scratch_extra))
     text = table(rows)
     print(f"\nheadset-B test split (3 Kannala-Brandt cameras), cm, seeds {args.seeds}:\n" + text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
