@@ -120,6 +120,9 @@ def test_table_rendering_and_files(tmp_path):
     # a partial study renders its missing rows as "not run"
     partial = A.summarise(A.paper_study(A.QUICK_BUDGET), {k: results[k] for k in ("full", "kpt_head")})
     assert "| w/o uncertainty | not run |" in A.render_markdown(partial)
+    # a study run with --only and without the full model still renders (a seed split over processes)
+    only = A.paper_study(A.QUICK_BUDGET).select(["seq_len_2", "als_lunc"])
+    assert "| sequence length 2 |" in A.render_markdown(A.summarise(only, {"seq_len_2": results["seq_len_2"]}))
 
 
 def test_finished_runs_are_not_recomputed(tmp_path):

@@ -602,10 +602,11 @@ def render_markdown(summary: dict[str, Any]) -> str:
     any_star = False
     for group, title in groups:
         rows = [(n, r) for n, r in summary["variants"].items() if r["group"] == group]
-        if group == "seq_len":
-            rows = [("full", {**summary["variants"]["full"], "label": f"sequence length {b['clip_len']} (full)"})] + rows
-        if group == "backbone":
-            rows = [("full", {**summary["variants"]["full"], "label": "backbone of the full model"})] + rows
+        full = summary["variants"].get("full")  # absent when --only left it out
+        if group == "seq_len" and full:
+            rows = [("full", {**full, "label": f"sequence length {b['clip_len']} (full)"})] + rows
+        if group == "backbone" and full:
+            rows = [("full", {**full, "label": "backbone of the full model"})] + rows
         if not rows or all(n == "full" for n, _ in rows):
             continue
         lines += [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
