@@ -5,6 +5,8 @@ Study definition. Every variant is a set of recipe overrides of ONE model (the b
 :func:`epfv2_zoo.models.registry.get_config`), plus, where the paper changes the data or the objective, a training
 clip length or an ALS setting; nothing forks code. Rows and what they switch:
 
+* ``mean_pose``: no model, no training: the mean training pose predicted for every frame (the floor every trained
+  row must be read against; :mod:`epfv2_zoo.train.baseline`);
 * ``full``: param head, causal temporal attention, projection condition, headset query, uncertainty head (EPFv2 w/o
   ALS, row 6 of Table 2; also the long-sequence row and the base-backbone row);
 * ``kpt_head`` (``heads__refine=kpt``), ``no_temporal`` (``decoder__temporal=False``), ``no_projection_condition``
@@ -20,7 +22,7 @@ clip length or an ALS setting; nothing forks code. Rows and what they switch:
   ``Budget.unlabeled_sequences`` is ``als_lunc`` (the same runs are never trained twice).
 
 Budget. Each run has the same fixed budget (optimiser steps, image size, clips, sequences) from :class:`Budget`;
-:data:`QUICK_BUDGET` (one seed, ~20 minutes on 2 CPU cores) and :data:`DEFAULT_BUDGET` (3 seeds, hours). No
+:data:`QUICK_BUDGET` (one seed, a smoke check) and :data:`DEFAULT_BUDGET` (3 seeds, 80 minutes here). No
 validation or checkpoint selection: the weights after the last step are evaluated once on the synthetic ``test`` split
 (the same clips for every run: ``Budget.clip_len`` frames, non-overlapping), in the headset frame, in centimetres:
 overall MPJPE, wrists and legs MPJPE (``epfv2_zoo.metrics.EGOBODY3M_PART_GROUPS``) and MPJVE (cm per frame). Model
@@ -169,7 +171,7 @@ class Budget:
 #: (stride 16) on the rig's 4 views at 64x96, 8-frame clips, 400 steps at batch 2, 32 labeled / 64 unlabeled / 6 test
 #: sequences of 32 frames. Why not ResNet-18: from random init (no ImageNet weights offline) a ResNet-18 EPFv2 stayed
 #: at the mean-pose baseline (~20 cm) for 300 steps at 64x96, with 4 or 48 training sequences, while this model
-#: reaches ~13 cm in 750 steps (probe runs in this session, written up in the README); a study of models that have
+#: reaches ~13 cm in 750 steps (benchmarks/learning_curve.py; figures in the README); a study of models that have
 #: not left the mean pose measures nothing. The teacher is the same model trained twice as long on the labeled split;
 #: the larger backbone of the backbone row is ResNet-18 (its first three stages, stride 16).
 DEFAULT_BUDGET = Budget(arch="epfv2-tiny", steps=400, teacher_steps=800, teacher_backbone="test_resnet",
