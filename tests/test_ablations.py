@@ -171,3 +171,21 @@ def test_micro_end_to_end_through_the_real_training_code(tmp_path):
     logs.clear()
     A.execute(study, tmp_path, log=logs.append)
     assert sum("skipped" in line for line in logs) == 3
+
+
+def test_schedule_rows_and_results_written_before_a_spec_field_existed(tmp_path):
+    study = A.paper_study(A.QUICK_BUDGET).select(["full", "full_mse_only"])
+    specs = {s.variant: s for s in A.run_specs(study, tmp_path)}
+    assert specs["full"].schedule is None and specs["full_mse_only"].schedule == {"w_d_start": 1.0, "w_d_end": 1.0}
+    A.execute(study, tmp_path, runner=CountingRunner(), log=lambda s: None)
+    path = A.result_path(tmp_path, "full", 0)
+    record = json.loads(path.read_text())
+    del record["spec"]["schedule"]  # as written before RunSpec had the field
+    path.write_text(json.dumps(record))
+    runner = CountingRunner()
+    A.execute(study, tmp_path, runner=runner, log=lambda s: None)
+    assert runner.calls == []  # still recognised as done
+    record["spec"]["steps"] += 1
+    path.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match="another run spec"):
+        A.execute(study, tmp_path, runner=runner, log=lambda s: None)

@@ -63,7 +63,7 @@ from epfv2_zoo.atomic import atomic_write_text
 HELP = "Ablation study on the synthetic rig (Table 2, sequence length, backbones, ALS curve) beside the paper."
 
 Direction = Literal["better", "worse", "within noise"]
-Group = Literal["table2", "seq_len", "backbone", "als_curve"]
+Group = Literal["table2", "seq_len", "backbone", "als_curve", "diagnostic"]
 
 #: Metric keys of a run result (cm; MPJVE cm per frame) and the test-metric names they come from.
 METRICS: dict[str, str] = {"overall": "test/mpjpe", "wrists": "test/mpjpe/wrists", "legs": "test/mpjpe/legs",
@@ -179,10 +179,10 @@ DEFAULT_BUDGET = Budget(arch="epfv2-tiny", steps=400, teacher_steps=800, teacher
                         sequence_length=32, train_sequences=32, test_sequences=6, unlabeled_sequences=64,
                         als_pool_sizes=(0, 16, 64), batch_size=2, eval_batch_size=8, lr=2e-3, warmup_steps=20,
                         seeds=(0, 1, 2), extra_overrides=(("num_views", 4),))
-#: The smoke study: the same model and data sizes as the default, one seed, 120 steps (teacher 240), 16 labeled /
-#: 16 unlabeled sequences, pools 0 / 8 / 16. At 120 steps the rows are not expected to separate; it checks the
-#: whole pipeline end to end.
-QUICK_BUDGET = dataclasses.replace(DEFAULT_BUDGET, steps=120, teacher_steps=240, train_sequences=16,
+#: The smoke study: the same model as the default, one seed, 300 steps (teacher 600), 16 labeled / 16 unlabeled / 4
+#: test sequences, pools 0 / 8 / 16. With one seed it estimates no noise; it checks the whole pipeline end to end.
+#: (At 120 steps every row was still at the mean pose: 5 min 55 s on 2 idle cores.)
+QUICK_BUDGET = dataclasses.replace(DEFAULT_BUDGET, steps=300, teacher_steps=600, train_sequences=16,
                                    test_sequences=4, unlabeled_sequences=16, als_pool_sizes=(0, 8, 16), seeds=(0,))
 
 
@@ -210,6 +210,8 @@ class Variant:
     clip_len: int | None = None
     als: ALSSetting | None = None
     reference: str | None = "full"
+    #: Eq. 12 schedule overrides (``LossScheduleConfig`` fields), for the diagnostic rows.
+    schedule: tuple[tuple[str, float], ...] = ()
     paper_direction: Literal["better", "worse"] | None = None
 
     def model_overrides(self, budget: Budget) -> dict[str, Any]:
@@ -260,6 +262,10 @@ def paper_study(budget: Budget = DEFAULT_BUDGET) -> Study:
                 (("decoder__window", b.short_clip_len),), clip_len=b.short_clip_len, paper_direction="worse"),
         Variant(f"backbone_{b.other_backbone}", f"backbone {b.other_backbone}", "backbone",
                 (("backbone__name", b.other_backbone),), paper_direction=_backbone_direction(b)),
+        # Not a paper row: is "w/o uncertainty" better only because Eq. 12 hands the refined pose from the MSE to the
+        # NLL within the run? The full model with w_d held at 1 keeps the MSE all the way (the NLL weight is 1 - w_d).
+        Variant("full_mse_only", "full model, w_d held at 1 (no NLL term)", "diagnostic",
+                schedule=(("w_d_start", 1.0), ("w_d_end", 1.0))),
     ]
     curve: list[tuple[int, str]] = []
     for n in b.als_pool_sizes:
@@ -317,6 +323,7 @@ class RunSpec:
     als: ALSSetting | None = None
     teacher_dir: str | None = None
     publish_dir: str | None = None
+    schedule: dict[str, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return json.loads(json.dumps(dataclasses.asdict(self)))
@@ -342,7 +349,8 @@ def run_specs(study: Study, out: str | Path) -> list[RunSpec]:
             batch = max(1, b.batch_size * b.clip_len // clip)  # equal frames per step
             steps = 0 if v.name == MEAN_POSE else b.steps
             specs.append(RunSpec(variant=v.name, overrides=v.model_overrides(b), steps=steps, clip_len=clip,
-                                 batch_size=batch, als=v.als, teacher_dir=teacher_dir if v.als else None, **common))
+                                 batch_size=batch, als=v.als, teacher_dir=teacher_dir if v.als else None,
+                                 schedule=dict(v.schedule) or None, **common))
     return specs
 
 
@@ -358,7 +366,10 @@ def _is_done(spec: RunSpec, path: Path) -> bool:
     if not path.exists():
         return False
     stored = json.loads(path.read_text())
-    if stored.get("spec") != spec.to_dict():
+    stored_spec = stored.get("spec") or {}
+    # a spec field added after a result was written matches it while the field holds its default (None)
+    current = {k: v for k, v in spec.to_dict().items() if k in stored_spec or v is not None}
+    if stored_spec != current:
         raise ValueError(f"{path} holds a result of another run spec (the budget or the study changed); delete it "
                          f"or use another --out")
     return spec.publish_dir is None or (Path(spec.publish_dir) / "config.json").exists()
@@ -412,7 +423,7 @@ def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, flo
 
     from epfv2_zoo.data.synthetic import SyntheticConfig
     from epfv2_zoo.train.als import EPFv2ALS
-    from epfv2_zoo.train.config import OptimConfig
+    from epfv2_zoo.train.config import LossScheduleConfig, OptimConfig
     from epfv2_zoo.train.supervised import EPFv2Supervised
 
     shared, shared_als = _shared_datamodules()
@@ -424,7 +435,8 @@ def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, flo
     if spec.variant == MEAN_POSE:
         return _mean_pose_metrics(shared(config=data, batch_size=spec.batch_size), spec.eval_clip_len)
     kwargs = dict(arch=spec.arch, overrides=dict(spec.overrides), metric_units="cm", recipe=f"ablation:{spec.variant}",
-                  optim=OptimConfig(lr=spec.lr, warmup_steps=spec.warmup_steps))
+                  optim=OptimConfig(lr=spec.lr, warmup_steps=spec.warmup_steps),
+                  schedule=LossScheduleConfig(**spec.schedule) if spec.schedule else None)
     if spec.als is not None:
         if spec.teacher_dir is None:
             raise ValueError(f"ALS run {spec.variant} has no teacher_dir")
@@ -600,7 +612,8 @@ def render_markdown(summary: dict[str, Any]) -> str:
     header = ["Variant", "Overall", "Wrists", "Legs", "MPJVE", "Paper (O / W / L / V)", "vs", "Paper",
               "Synthetic", "Holds", "Seeds better"]
     groups = (("table2", "Table 2: components and ALS"), ("seq_len", "Sequence length"),
-              ("backbone", "Backbone"), ("als_curve", "ALS curve points"))
+              ("backbone", "Backbone"), ("als_curve", "ALS curve points"),
+              ("diagnostic", "Diagnostics (not in the paper)"))
     any_star = False
     for group, title in groups:
         rows = [(n, r) for n, r in summary["variants"].items() if r["group"] == group]
@@ -719,6 +732,7 @@ def run(args: argparse.Namespace) -> int:
                 continue
             extra = f", clip_len={v.clip_len}" if v.clip_len else ""
             extra += f", ALS lambda_2={v.als.lambda_2} pool={v.als.unlabeled_sequences}" if v.als else ""
+            extra += f", schedule {dict(v.schedule)}" if v.schedule else ""
             model = create_model(study.budget.arch, **v.model_overrides(study.budget))  # the switch, as built
             parts = " ".join(f"{k} {sum(p.numel() for p in m.parameters()):,}" for k, m in model.parts.items())
             print(f"{v.name:26s} {dict(v.overrides)}{extra}\n{'':26s} parameters: {parts}")
