@@ -48,12 +48,12 @@ def main(argv: list[str] | None = None) -> None:
                            train_sequences=args.train_sequences, val_sequences=2, test_sequences=2,
                            unlabeled_sequences=0, seed=0)
 
-    def joints(ds):
-        return torch.cat([ds[i].joints_headset.reshape(-1, ds[i].joints_headset.shape[-2], 3) for i in range(len(ds))])
+    from epfv2_zoo.body import EGOBODY3M_SKELETON
+    from epfv2_zoo.train.baseline import mean_pose_metrics
 
-    mean = joints(SyntheticEgoDataset(data, "train")).mean(0)
-    val = joints(SyntheticEgoDataset(data, "val"))
-    print(f"mean-pose baseline: validation MPJPE {float((val - mean).norm(dim=-1).mean()) * 100:.2f} cm", flush=True)
+    baseline = mean_pose_metrics(SyntheticEgoDataset(data, "train"), SyntheticEgoDataset(data, "val"),
+                                 EGOBODY3M_SKELETON, units="cm")
+    print(f"mean-pose baseline: validation MPJPE {baseline['mpjpe']:.2f} cm", flush=True)
     L.seed_everything(0, verbose=False)
     overrides = {"image_size": [h, w], "backbone__image_size": [h, w], "decoder__window": clip,
                  **_parse_set(args.set)}

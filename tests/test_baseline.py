@@ -51,3 +51,13 @@ def test_mean_pose_command_on_a_recipe(capsys):
     values = module.main(["--config", str(REPO / "recipes" / "synthetic_tiny.yaml"), "--data",
                           str(REPO / "tests" / "fixtures" / "smoke_data.yaml")])
     assert 0 < values["mpjpe"] < 200 and "mean-pose baseline on the test split (cm)" in capsys.readouterr().out
+
+
+def test_learning_curve_prints_the_baseline_and_each_validation(capsys):
+    spec = importlib.util.spec_from_file_location("learning_curve", REPO / "benchmarks" / "learning_curve.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.main(["epfv2-tiny", "--steps", "2", "--every", "1", "--train-sequences", "1", "--set", "num_views=4"])
+    out = capsys.readouterr().out
+    assert "mean-pose baseline: validation MPJPE" in out
+    assert "step     1: mpjpe " in out and "step     2: mpjpe " in out
