@@ -34,24 +34,24 @@ def _init(init_from: str | None) -> list[str]:
     return ["--model.init_args.init_from", "null" if init_from is None else init_from]
 
 
-def _test(init_from: str | None, ckpt: str | None, root: Path, extra: list[str]) -> dict[str, float]:
-    """``extra`` = ``["--config", recipe, *more]``: the recipe comes first, so the arguments after it win."""
+def _test(recipe: str, init_from: str | None, ckpt: str | None, root: Path, extra: list[str]) -> dict[str, float]:
+    """The recipe is parsed first, so every argument after it (``extra`` last) wins over it."""
     from epfv2_zoo.train.cli import lightning_cli
 
-    args = ["test", *extra[:2], *QUIET, "--trainer.limit_test_batches", "null",
-            f"--trainer.callbacks.dirpath={root / 'ckpt'}", *_init(init_from), *extra[2:]]
+    args = ["test", "--config", recipe, *QUIET, "--trainer.limit_test_batches", "null",
+            f"--trainer.callbacks.dirpath={root / 'ckpt'}", *_init(init_from), *extra]
     if ckpt:
         args += ["--ckpt_path", ckpt]
     metrics = lightning_cli(args).trainer.callback_metrics
     return {k: float(metrics[f"test/{k}"]) for k in KEYS}
 
 
-def _fit(init_from: str | None, steps: int, seed: int, root: Path, extra: list[str]) -> str:
+def _fit(recipe: str, init_from: str | None, steps: int, seed: int, root: Path, extra: list[str]) -> str:
     from epfv2_zoo.train.cli import lightning_cli
 
-    lightning_cli(["fit", *extra[:2], *QUIET, "--seed_everything", str(seed), "--trainer.max_steps", str(steps),
+    lightning_cli(["fit", "--config", recipe, *QUIET, "--seed_everything", str(seed), "--trainer.max_steps", str(steps),
                    "--trainer.default_root_dir", str(root), f"--trainer.callbacks.dirpath={root / 'ckpt'}",
-                   "--trainer.val_check_interval", str(steps), *_init(init_from), *extra[2:]])
+                   "--trainer.val_check_interval", str(steps), *_init(init_from), *extra])
     return str(root / "ckpt" / "last.ckpt")
 
 
@@ -86,22 +86,23 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--set", nargs=argparse.REMAINDER, default=[],
                         help="extra LightningCLI arguments for every call (must come last)")
     args = parser.parse_args(argv)
-    root, extra = Path(args.root), ["--config", args.recipe, *args.set]
+    root, recipe, extra = Path(args.root), args.recipe, list(args.set)
     # From scratch means every weight trains: a frozen random backbone (--set ... freeze_backbone true) would be no
     # baseline at all.
     scratch_extra = extra + ["--model.init_args.freeze_backbone", "false"]
     scratch_extra += ["--model.init_args.optim.lr", str(args.scratch_lr)] if args.scratch_lr else []
     rows: dict[str, list[dict[str, float]]] = {
-        "zero-shot (adapted, no training)": [_test(args.init_from, None, root / "zero_shot", extra)]}
+        "zero-shot (adapted, no training)": [_test(recipe, args.init_from, None, root / "zero_shot", extra)]}
     ft, scratch = f"fine-tuned ({args.steps} steps)", f"from scratch ({args.steps} steps)"
     for seed in args.seeds:
         run = root / f"seed{seed}"
         rows.setdefault(ft, []).append(
-            _test(args.init_from, _fit(args.init_from, args.steps, seed, run / "ft", extra), run / "ft", extra))
+            _test(recipe, args.init_from, _fit(recipe, args.init_from, args.steps, seed, run / "ft", extra), run / "ft",
+                  extra))
         if not args.no_scratch:
             rows.setdefault(scratch, []).append(
-                _test(None, _fit(None, args.steps, seed, run / "scratch", scratch_extra), run / "scratch",
-                      scratch_extra))
+                _test(recipe, None, _fit(recipe, None, args.steps, seed, run / "scratch", scratch_extra),
+                      run / "scratch", scratch_extra))
     text = table(rows)
     print(f"\nheadset-B test split (3 Kannala-Brandt cameras), cm, seeds {args.seeds}:\n" + text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
