@@ -13,18 +13,14 @@ import sys
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
-    import lightning as L
-
     from epfv2_zoo.train.baseline import mean_pose_metrics
-    from epfv2_zoo.train.cli import EPFv2CLI
+    from epfv2_zoo.train.cli import lightning_cli
 
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(__doc__)
         return {}
-    cli = EPFv2CLI(model_class=L.LightningModule, datamodule_class=L.LightningDataModule, subclass_mode_model=True,
-                   subclass_mode_data=True, args=argv, run=False, seed_everything_default=0,
-                   auto_configure_optimizers=False)
+    cli = lightning_cli(argv, run=False)
     dm, module = cli.datamodule, cli.model
     units = module.hparams.get("metric_units", "cm")
     values = mean_pose_metrics(dm.dataset("train"), dm.dataset("test"), module.model.skeleton, units=units)

@@ -16,6 +16,14 @@ REPO = Path(__file__).resolve().parents[1]
 J = EGOBODY3M_SKELETON.num_joints
 
 
+def _benchmark(name: str):
+    """benchmarks/<name>.py as a module (the scripts are not a package)."""
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def _clip(joints, joint_valid=None, frame_valid=None):
     return SimpleNamespace(joints_headset=joints, joint_valid=joint_valid, frame_valid=frame_valid)
 
@@ -45,19 +53,62 @@ def test_mean_pose_metrics_equal_the_hand_computed_error():
 
 
 def test_mean_pose_command_on_a_recipe(capsys):
-    spec = importlib.util.spec_from_file_location("mean_pose", REPO / "benchmarks" / "mean_pose.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _benchmark("mean_pose")
     values = module.main(["--config", str(REPO / "recipes" / "synthetic_tiny.yaml"), "--data",
                           str(REPO / "tests" / "fixtures" / "smoke_data.yaml")])
     assert 0 < values["mpjpe"] < 200 and "mean-pose baseline on the test split (cm)" in capsys.readouterr().out
 
 
 def test_learning_curve_prints_the_baseline_and_each_validation(capsys):
-    spec = importlib.util.spec_from_file_location("learning_curve", REPO / "benchmarks" / "learning_curve.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _benchmark("learning_curve")
     module.main(["epfv2-tiny", "--steps", "2", "--every", "1", "--train-sequences", "1", "--set", "num_views=4"])
     out = capsys.readouterr().out
     assert "mean-pose baseline: validation MPJPE" in out
     assert "step     1: mpjpe " in out and "step     2: mpjpe " in out
+
+
+class _ImageBlind(torch.nn.Module):
+    """Wraps an EPFv2 and feeds it constant images: its predictions cannot depend on the images it is given."""
+
+    def __init__(self, model):
+        super().__init__()
+        self.model, self.skeleton = model, model.skeleton
+
+    def forward(self, batch):
+        import dataclasses
+
+        return self.model(dataclasses.replace(batch, images=torch.zeros_like(batch.images)))
+
+
+def test_image_probe_tells_an_image_blind_model_from_one_that_looks():
+    from epfv2_zoo.data.synthetic import SyntheticConfig, SyntheticEgoDataset
+    from epfv2_zoo.models.registry import create_model
+    from epfv2_zoo.train.baseline import image_probe_metrics
+
+    torch.manual_seed(0)
+    cfg = SyntheticConfig(image_size=(64, 96), clip_len=4, stride=4, sequence_length=8, train_sequences=0,
+                          test_sequences=2)
+    test = SyntheticEgoDataset(cfg, "test")  # 4 clips from 2 sequences
+    model = create_model("epfv2-tiny", num_views=4, image_size=[64, 96], backbone__image_size=[64, 96]).train()
+    with torch.no_grad():  # the heads' last layers start at zero (the template pose for any input): wake them up
+        for module in (model.proposal_head, model.refine_head):
+            for p in module.parameters():
+                p.add_(0.01 * torch.randn_like(p))
+    rows = image_probe_metrics(model, test, batch_size=3)
+    assert model.training  # restored
+    assert set(rows) == {"real", "blank", "other_clip"}
+    assert rows["real"]["mpjpe"] != rows["blank"]["mpjpe"] and rows["real"]["mpjpe"] != rows["other_clip"]["mpjpe"]
+    blind = image_probe_metrics(_ImageBlind(model), test, batch_size=3)
+    assert blind["real"] == blind["blank"] == blind["other_clip"]
+    assert blind["real"]["mpjpe"] > 0
+    with pytest.raises(ValueError, match="unknown image probe"):
+        image_probe_metrics(model, test, modes=("noise",))
+
+
+def test_image_reliance_command_on_a_recipe(capsys):
+    module = _benchmark("image_reliance")
+    rows = module.main(["--config", str(REPO / "recipes" / "synthetic_tiny.yaml"), "--data",
+                        str(REPO / "tests" / "fixtures" / "smoke_data.yaml")])
+    assert set(rows) == {"real", "blank", "other_clip", "mean training pose (no input)"}
+    out = capsys.readouterr().out
+    assert "| blank |" in out and "| mean training pose (no input) |" in out

@@ -6,6 +6,7 @@ floor; the ablation study and ``benchmarks/mean_pose.py`` report it beside the t
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import torch
@@ -50,3 +51,55 @@ def mean_pose_metrics(train: Dataset, test: Dataset, skeleton: Any, units: str =
         fv = None if clip.frame_valid is None else clip.frame_valid.reshape(target.shape[:2])
         metrics.update(mean_pose.to(target.dtype).expand_as(target), target, jv, fv)
     return {k: float(v) for k, v in metrics.compute().items()}
+
+
+#: What :func:`image_probe_metrics` feeds the network in place of each clip's images.
+IMAGE_PROBES = ("real", "blank", "other_clip")
+
+
+def _probe_images(batch: Any, other: Any, mode: str) -> Tensor:
+    """The images ``(B, T, V, C, H, W)`` that the probe ``mode`` feeds for ``batch`` (``other``: the partner clips)."""
+    if mode == "real":
+        return batch.images
+    if mode == "blank":
+        return batch.images.mean(dim=(1, 2, 3, 4, 5), keepdim=True).expand_as(batch.images).clone()
+    if mode == "other_clip":
+        return other.images
+    raise ValueError(f"unknown image probe {mode!r}; known: {list(IMAGE_PROBES)}")
+
+
+@torch.no_grad()
+def image_probe_metrics(model: torch.nn.Module, test: Dataset, *, batch_size: int = 8, units: str = "cm",
+                        modes: tuple[str, ...] = IMAGE_PROBES) -> dict[str, dict[str, float]]:
+    """How much a network's predictions depend on its images: test metrics with the images replaced.
+
+    Every clip ``i`` of ``test`` is fed to ``model`` (an ``EPFv2``, put in eval mode) with its own headset poses and
+    rig, and, per ``modes`` entry, with its own images (``real``), every pixel set to the clip's mean intensity
+    (``blank``), or the images of clip ``(i + len(test) // 2) % len(test)`` (``other_clip``: a real scene and body,
+    but not this one; needs at least 2 clips). A model whose ``blank`` error is close to its ``real`` error predicts
+    from the headset trajectory alone: its numbers say little about the image pathway (the motion prior does the work).
+
+    Returns ``{mode: PoseMetrics keys (mpjpe, mpjve, mpjpe/<part>, in units)}``.
+    """
+    from epfv2_zoo.data.batch import collate_batches
+
+    for mode in modes:
+        if mode not in IMAGE_PROBES:
+            raise ValueError(f"unknown image probe {mode!r}; known: {list(IMAGE_PROBES)}")
+    n = len(test)
+    if "other_clip" in modes and n < 2:
+        raise ValueError(f"the other_clip probe needs at least 2 test clips, got {n}")
+    was_training = model.training
+    model.eval()
+    metrics = {mode: PoseMetrics.from_skeleton(model.skeleton, units=units) for mode in modes}
+    try:
+        for start in range(0, n, batch_size):
+            idx = range(start, min(start + batch_size, n))
+            batch = collate_batches([test[i] for i in idx])
+            other = collate_batches([test[(i + n // 2) % n] for i in idx]) if "other_clip" in modes else None
+            for mode in modes:
+                out = model(dataclasses.replace(batch, images=_probe_images(batch, other, mode)))
+                metrics[mode].update(out.joints_headset, batch.joints_headset, batch.joint_valid, batch.frame_valid)
+    finally:
+        model.train(was_training)
+    return {mode: {k: float(v) for k, v in m.compute().items()} for mode, m in metrics.items()}

@@ -34,14 +34,19 @@ class EPFv2CLI(LightningCLI):
         parser.set_defaults({"trainer.plugins": [{"class_path": "epfv2_zoo.train.cli.AtomicCheckpointIO"}]})
 
 
-def lightning_cli(argv: Sequence[str]) -> EPFv2CLI:
-    """Run ``fit | validate | test | predict`` from ``argv`` and return the CLI (its ``trainer``, ``model``, ...)."""
+def lightning_cli(argv: Sequence[str], run: bool = True) -> EPFv2CLI:
+    """Run ``fit | validate | test | predict`` from ``argv`` and return the CLI (its ``trainer``, ``model``, ...).
+
+    ``run=False`` takes the arguments without a subcommand (``--config recipe.yaml ...``) and only builds the model,
+    the DataModule and the trainer, for tools that evaluate a recipe's parts themselves (``benchmarks/``).
+    """
     return EPFv2CLI(
         model_class=L.LightningModule,
         datamodule_class=L.LightningDataModule,
         subclass_mode_model=True,
         subclass_mode_data=True,
         args=list(argv),
+        run=run,
         seed_everything_default=0,
         save_config_kwargs={"overwrite": True},
         auto_configure_optimizers=False,
