@@ -72,6 +72,45 @@ def test_headset_b_and_shifted_splits():
     assert shifted.style != test.style and shifted.rig == test.rig
 
 
+def test_headset_b_is_worn_as_its_mount():
+    """The headset-B splits put the headset where HEADSET_B_MOUNT says relative to the head; headset_b_mount="default"
+    keeps the motion and cameras and wears it like the default headset (the cameras-only variant)."""
+    from epfv2_zoo.data.synthetic import EGOBODY3M_MOUNT, HEADSET_B_MOUNT, head_from_headset
+
+    own = SyntheticEgoDataset(CFG, "headset_b_test")
+    level = SyntheticEgoDataset(dataclasses.replace(CFG, headset_b_mount="default"), "headset_b_test")
+    assert own.mount == HEADSET_B_MOUNT and level.mount == EGOBODY3M_MOUNT
+    seq = own.sequence(0)
+    _, motion = own._motion(0)
+    want = motion.world_from_head @ head_from_headset(torch.float32, HEADSET_B_MOUNT)
+    torch.testing.assert_close(seq.world_from_headset[0], want, atol=1e-5, rtol=0)
+    # Same bodies and cameras, other headset frame: labels differ by the mount change only.
+    other = level.sequence(0)
+    torch.testing.assert_close(other.joints_world, seq.joints_world)
+    diff = (other.joints_headset - seq.joints_headset).norm(dim=-1)
+    assert float(diff.mean()) > 0.05  # an 8-degree tilt moves the feet by ~20 cm in the headset frame
+    with pytest.raises(ValueError, match="unknown synthetic rig"):
+        SyntheticConfig(headset_b_mount="glasses")
+
+
+#: sequence_seeds(seed 0, split, 0), computed before headset_b_val existed.
+FROZEN_SEEDS = {"headset_b_test": (4625441644015172652, 2478813608839590331, 5913581979593994591),
+                "train": (2918264622725855778, 4405800739349447345, 2161674727206622604)}
+
+
+def test_headset_b_validation_split_is_new_data_and_leaves_older_splits_unchanged():
+    """headset_b_val was appended to SPLITS: its sequences are its own, and the seeds of every older split (hence
+    every published number on them) are what they were before it existed."""
+    cfg = dataclasses.replace(CFG, headset_b_val_sequences=2)
+    val = {sequence_seeds(cfg, "headset_b_val", i) for i in range(2)}
+    others = {sequence_seeds(cfg, s, i) for s in ("headset_b_train", "headset_b_test", "train", "test") for i in range(2)}
+    assert not val & others
+    assert SyntheticEgoDataset(cfg, "headset_b_val").rig.num_views == 3
+    # Frozen seeds of the first sequence of two older splits (computed before headset_b_val was added).
+    assert sequence_seeds(cfg, "headset_b_test", 0) == FROZEN_SEEDS["headset_b_test"]
+    assert sequence_seeds(cfg, "train", 0) == FROZEN_SEEDS["train"]
+
+
 def test_dataloader_collates_clips():
     loader = DataLoader(SyntheticEgoDataset(CFG, "train"), batch_size=3, collate_fn=collate_batches)
     batch = next(iter(loader))

@@ -1,4 +1,5 @@
-"""Synthetic rigs: camera axes, orientation, sizes, headset B, and per-camera joint coverage vs EgoBody3M."""
+"""Synthetic rigs: camera axes, orientation, sizes, headset B and how it is worn, and per-camera joint coverage vs
+EgoBody3M."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ import math
 import pytest
 import torch
 
-from epfv2_zoo.data.synthetic import default_rig, generate_motion, get_rig, headset_b_rig, headset_pose
+from epfv2_zoo.data.synthetic import (EGOBODY3M_MOUNT, HEADSET_B_MOUNT, HeadsetMount, default_rig, generate_motion,
+                                      get_mount, get_rig, head_from_headset, headset_b_rig, headset_pose)
 from epfv2_zoo.data.synthetic.rigs import _FRONT, camera_pose
 from epfv2_zoo.geometry.rig import project_to_views
 from epfv2_zoo.geometry.transforms import apply_transform, check_rigid, invert_transform
@@ -73,14 +75,43 @@ def test_headset_b_is_a_different_rig():
         default_rig((4, 4))
 
 
-def _coverage(rig, seeds=range(6), frames=120):
+def test_headset_mounts():
+    """head_from_headset is rigid, the default one is level at HEADSET_OFFSET_IN_HEAD, and a positive pitch turns the
+    headset's forward axis down (towards the head's -y)."""
+    level = head_from_headset(torch.float64)
+    check_rigid(level, "level")
+    torch.testing.assert_close(level[:3, :3], torch.eye(3, dtype=torch.float64))
+    torch.testing.assert_close(level[:3, 3], torch.tensor([0.0, 0.08, 0.065], dtype=torch.float64))
+    tilted = head_from_headset(torch.float64, HEADSET_B_MOUNT)
+    check_rigid(tilted, "tilted")
+    forward = tilted[:3, 2]
+    assert forward[1] < 0 and math.isclose(math.degrees(math.asin(-float(forward[1]))), HEADSET_B_MOUNT.pitch_deg,
+                                           abs_tol=1e-9)
+    torch.testing.assert_close(tilted[:3, 3], torch.tensor(HEADSET_B_MOUNT.offset_in_head, dtype=torch.float64))
+    assert get_mount("default") == EGOBODY3M_MOUNT and get_mount("headset-b") == HEADSET_B_MOUNT
+    with pytest.raises(ValueError, match="unknown synthetic rig"):
+        get_mount("nope")
+    with pytest.raises(ValueError, match="pitch_deg"):
+        HeadsetMount(pitch_deg=95.0)
+
+
+def test_headset_b_worn_as_its_mount_still_sees_the_body():
+    """Headset B on its own mount (lower, tilted down) keeps every camera useful and sees the legs well."""
+    coverage, _, vis = _coverage(headset_b_rig(), mount=HEADSET_B_MOUNT)
+    print("\nheadset-B coverage per camera:", {n: round(float(c), 3) for n, c in zip(headset_b_rig().camera_names, coverage)})
+    assert float(coverage.min()) > 0.2
+    per_joint = vis.float().mean(0)  # (V, J)
+    assert float(per_joint[:, [15, 21]].max(0).values.min()) > 0.8  # each knee is seen by some camera
+
+
+def _coverage(rig, seeds=range(6), frames=120, mount=EGOBODY3M_MOUNT):
     vis = []
     behind = []
     batch = rig.to_batch(1)
     cam_from_headset = invert_transform(batch.headset_from_camera[0])  # (V, 4, 4)
     for seed in seeds:
         m = generate_motion(seed, frames)
-        joints = apply_transform(invert_transform(headset_pose(m.world_from_head)), m.joints_world)
+        joints = apply_transform(invert_transform(headset_pose(m.world_from_head, mount)), m.joints_world)
         vis.append(project_to_views(batch, joints[None])[1][0])
         z = apply_transform(cam_from_headset[None], joints[:, None])[..., 2]  # (T, V, J)
         behind.append(z < 0)

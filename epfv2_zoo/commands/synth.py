@@ -31,7 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig", choices=("default", "headset-b"), default="default",
                         help="synthetic rig (default: the EgoBody3M-like 4-camera rig)")
     parser.add_argument("--split", default="train",
-                        help="synthetic split (train, val, test, shifted, headset_b_train, headset_b_test; default train)")
+                        help="synthetic split (train, val, test, shifted, headset_b_train, headset_b_val, headset_b_test; "
+                             "default train)")
     parser.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help=f"frames per sequence (default {DEFAULT_FRAMES})")
     parser.add_argument("--image-size", type=int, nargs=2, metavar=("H", "W"), default=list(DEFAULT_IMAGE_SIZE),
                         help=f"image size of every view (default {DEFAULT_IMAGE_SIZE[0]} {DEFAULT_IMAGE_SIZE[1]})")

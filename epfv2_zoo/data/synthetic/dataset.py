@@ -6,7 +6,9 @@ Splits (:data:`SPLITS`), all deterministic functions of ``SyntheticConfig.seed``
 * ``unlabeled``: the same kind of data for the auto-labelling system; its items go through
   :meth:`EgoBatch.without_labels`, so labels are never exposed;
 * ``shifted``: the ``"shifted"`` appearance domain (other textures, lighting, noise);
-* ``headset_b_train`` / ``headset_b_test``: the 3-camera :func:`~epfv2_zoo.data.synthetic.rigs.headset_b_rig`.
+* ``headset_b_train`` / ``headset_b_val`` / ``headset_b_test``: the 3-camera
+  :func:`~epfv2_zoo.data.synthetic.rigs.headset_b_rig`, worn as :data:`~epfv2_zoo.data.synthetic.rigs.HEADSET_B_MOUNT`
+  (``headset_b_mount``); the validation split picks fine-tuning settings without touching the test split.
 
 Every sequence has its own subject, motion and scene seeds drawn from ``numpy.random.SeedSequence([seed,
 split code, index])``, so splits never share a subject or a motion. Clips are windows of ``clip_len``
@@ -30,12 +32,13 @@ from torch.utils.data import Dataset
 
 from epfv2_zoo.data.batch import EgoBatch
 from epfv2_zoo.data.synthetic.motion import Motion, generate_motion
-from epfv2_zoo.data.synthetic.rigs import get_rig
+from epfv2_zoo.data.synthetic.rigs import get_mount, get_rig
 from epfv2_zoo.data.synthetic.scene import get_style, sample_scene
 from epfv2_zoo.data.synthetic.sequence import render_motion
 from epfv2_zoo.data.synthetic.subject import Subject, sample_subject
 
-SPLITS = ("train", "val", "test", "unlabeled", "shifted", "headset_b_train", "headset_b_test")
+#: Split names; each split's seed code is its position (new splits go at the end, so older splits keep their data).
+SPLITS = ("train", "val", "test", "unlabeled", "shifted", "headset_b_train", "headset_b_test", "headset_b_val")
 _SPLIT_CODE = {name: i + 1 for i, name in enumerate(SPLITS)}
 #: EgoBatch fields with a time axis at dimension 1.
 _TIME_FIELDS = ("images", "world_from_headset", "joints_world", "joints_headset", "joints_2d", "visibility",
@@ -51,8 +54,10 @@ class SyntheticConfig:
         clip_len: frames per clip T.
         stride: frames between consecutive clip starts.
         sequence_length: frames per rendered sequence (>= clip_len).
-        train_sequences ... headset_b_test_sequences: sequences per split.
+        train_sequences ... headset_b_val_sequences: sequences per split.
         rig: ``"default"`` (EgoBody3M-like, 4 views) or ``"headset-b"`` (3 views) for the non-headset-B splits.
+        headset_b_mount: how headset B is worn in its splits: ``"headset-b"`` (its own mount, the default) or
+            ``"default"`` (worn like the default headset: only the cameras differ).
         domain: ``"default"`` or ``"shifted"`` appearance for the non-shifted splits.
         channels: 1 (monochrome) or 3 (RGB).
         seed: master seed.
@@ -70,7 +75,9 @@ class SyntheticConfig:
     shifted_sequences: int = 2
     headset_b_train_sequences: int = 4
     headset_b_test_sequences: int = 2
+    headset_b_val_sequences: int = 0
     rig: str = "default"
+    headset_b_mount: str = "headset-b"
     domain: str = "default"
     channels: int = 1
     seed: int = 0
@@ -86,6 +93,7 @@ class SyntheticConfig:
             if self.num_sequences(split) < 0:
                 raise ValueError(f"{split}_sequences must be >= 0")
         get_rig(self.rig, self.image_size, self.channels)  # validates rig name, size and channels
+        get_mount(self.headset_b_mount)
         get_style(self.domain)
 
     def num_sequences(self, split: str) -> int:
@@ -95,6 +103,10 @@ class SyntheticConfig:
 
     def rig_name(self, split: str) -> str:
         return "headset-b" if split.startswith("headset_b") else self.rig
+
+    def mount_name(self, split: str) -> str:
+        """The :func:`~epfv2_zoo.data.synthetic.rigs.get_mount` name of the headset worn in ``split``."""
+        return self.headset_b_mount if split.startswith("headset_b") else self.rig
 
     def domain_of(self, split: str) -> str:
         return "shifted" if split == "shifted" else self.domain
@@ -129,6 +141,7 @@ class SyntheticEgoDataset(Dataset):
         self.cfg = cfg
         self.split = split
         self.rig = get_rig(cfg.rig_name(split), cfg.image_size, cfg.channels)
+        self.mount = get_mount(cfg.mount_name(split))
         self.style = get_style(cfg.domain_of(split))
         n = cfg.num_sequences(split)
         starts = range(0, cfg.sequence_length - cfg.clip_len + 1, cfg.stride)
@@ -161,7 +174,7 @@ class SyntheticEgoDataset(Dataset):
             motion.joints_world[start:stop], rig=self.rig, seed=scene_seed,
             world_from_head=motion.world_from_head[start:stop], subject=subject,
             scene=sample_scene(scene_seed, self.style), sequence_id=self.sequence_id(index),
-            frame_indices=torch.arange(start, stop),
+            frame_indices=torch.arange(start, stop), mount=self.mount,
         )
         return dataclasses.replace(batch, images=_quantize(batch.images))
 

@@ -46,7 +46,7 @@ Tensor = torch.Tensor
 
 #: Synthetic split -> key of the official splits file.
 OFFICIAL_SPLIT = {"train": "train", "val": "validation", "test": "test", "shifted": "test",
-                  "headset_b_train": "train", "headset_b_test": "test"}
+                  "headset_b_train": "train", "headset_b_val": "validation", "headset_b_test": "test"}
 OFFICIAL_KEYS = ("train", "validation", "test")
 JPEG_QUALITY = 95
 RIG_FILE = "rig.json"

@@ -1,13 +1,18 @@
 """The headset rigidly worn on the head, and a head frame derived from joint positions.
 
 Frames: head frame = the global frame of joint 0 (b_head, base of the skull): x = left, y = up,
-z = forward at rest. Headset frame: x = left, y = up, z = forward (EgoBody3M). The headset origin sits
+z = forward at rest. Headset frame: x = left, y = up, z = forward (EgoBody3M). How a device sits on the head is
+its :class:`HeadsetMount`: the default (:data:`EGOBODY3M_MOUNT`) puts the headset origin
 :data:`HEADSET_OFFSET_IN_HEAD` from the base of the skull (EgoBody3M's sample: b_head is ~8 cm below and
-~6.5 cm behind the headset origin), with the headset axes parallel to the head frame's, so
-``world_from_headset = world_from_head @ head_from_headset``. Metres, 4x4 transforms.
+~6.5 cm behind the headset origin), with the headset axes parallel to the head frame's. Another device sits
+elsewhere and may be tilted; ``world_from_headset = world_from_head @ head_from_headset(mount)``. Metres, 4x4
+transforms.
 """
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 import torch
 
@@ -22,16 +27,42 @@ HEADSET_OFFSET_IN_HEAD = (0.0, 0.08, 0.065)
 _HEAD, _NECK, _L_SHOULDER, _R_SHOULDER = 0, 9, 1, 5
 
 
-def head_from_headset(dtype: torch.dtype = torch.float32) -> Tensor:
-    """The fixed ``(4, 4)`` headset pose in the head frame (identity rotation, :data:`HEADSET_OFFSET_IN_HEAD`)."""
-    return make_transform(torch.eye(3, dtype=dtype), torch.tensor(HEADSET_OFFSET_IN_HEAD, dtype=dtype))
+@dataclass(frozen=True)
+class HeadsetMount:
+    """How a device sits on the head: where its origin is and how it is tilted.
+
+    Attributes:
+        offset_in_head: headset origin in the head frame (x left, y up, z forward), metres.
+        pitch_deg: tilt about the head's x axis, degrees; positive = the headset's forward axis points down
+            (the headset's z is ``(0, -sin p, cos p)`` and its y ``(0, cos p, sin p)`` in the head frame).
+    """
+
+    offset_in_head: tuple[float, float, float] = HEADSET_OFFSET_IN_HEAD
+    pitch_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        if len(self.offset_in_head) != 3 or not all(math.isfinite(v) for v in self.offset_in_head):
+            raise ValueError(f"offset_in_head must be 3 finite metres, got {self.offset_in_head!r}")
+        if not (math.isfinite(self.pitch_deg) and abs(self.pitch_deg) < 90.0):
+            raise ValueError(f"pitch_deg must be in (-90, 90), got {self.pitch_deg!r}")
 
 
-def headset_pose(world_from_head: Tensor) -> Tensor:
-    """``world_from_headset (..., 4, 4)`` from ``world_from_head (..., 4, 4)``."""
+#: The EgoBody3M-like headset (the default rig): origin 8 cm above and 6.5 cm in front of b_head, level.
+EGOBODY3M_MOUNT = HeadsetMount()
+
+
+def head_from_headset(dtype: torch.dtype = torch.float32, mount: HeadsetMount = EGOBODY3M_MOUNT) -> Tensor:
+    """The fixed ``(4, 4)`` headset pose in the head frame of a device worn as ``mount``."""
+    c, s = math.cos(math.radians(mount.pitch_deg)), math.sin(math.radians(mount.pitch_deg))
+    rotation = torch.tensor([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]], dtype=dtype)
+    return make_transform(rotation, torch.tensor(mount.offset_in_head, dtype=dtype))
+
+
+def headset_pose(world_from_head: Tensor, mount: HeadsetMount = EGOBODY3M_MOUNT) -> Tensor:
+    """``world_from_headset (..., 4, 4)`` from ``world_from_head (..., 4, 4)`` for a device worn as ``mount``."""
     if world_from_head.shape[-2:] != (4, 4):
         raise ValueError(f"world_from_head must end in (4, 4), got {tuple(world_from_head.shape)}")
-    return world_from_head @ head_from_headset(world_from_head.dtype).to(world_from_head.device)
+    return world_from_head @ head_from_headset(world_from_head.dtype, mount).to(world_from_head.device)
 
 
 def _frame(up: Tensor, left: Tensor) -> Tensor:

@@ -10,7 +10,10 @@ the left / right looking sideways and down, cam1 / cam2 front cameras looking fo
 wide-angle Double Sphere fisheyes. The angles were tuned so that the per-camera fraction of the 26 joints
 inside the image on typical synthetic motion is close to the real sample's (cam0 0.75, cam1 0.28,
 cam2 0.31, cam3 0.77; ``tests/test_synthetic_rig.py`` measures and prints it). ``headset_b_rig`` is a
-3-camera Kannala-Brandt headset with other placements, for fine-tuning to a new device.
+3-camera Kannala-Brandt headset with other placements, for fine-tuning to a new device; it is also worn
+differently (:data:`HEADSET_B_MOUNT`: glasses-like, lower, further forward and tilted down), so the body seen from
+its headset frame differs from the default headset's, as it does between real devices. :func:`get_mount` gives a
+rig's mount by name.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import math
 
 import torch
 
+from epfv2_zoo.data.synthetic.headset import EGOBODY3M_MOUNT, HeadsetMount
 from epfv2_zoo.geometry.cameras import get_camera_model
 from epfv2_zoo.geometry.rig import CameraSpec, Rig
 
@@ -118,6 +122,21 @@ def headset_b_rig(image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE, channels: in
         _camera("right", "kannala_brandt", _KB, 150.0, size, camera_pose((-0.06, -0.03, 0.06), -35.0, 55.0, -10.0)),
     )
     return Rig(name="synthetic_headset_b", cameras=cams, channels=channels)
+
+
+#: How headset B sits on the head: its origin 2 cm lower and 2.5 cm further forward than the default headset's
+#: (at the eyes, like glasses) and tilted 8 degrees down. Not observable from the headset pose alone: a model trained
+#: on the default headset sees a constant shift and tilt of the body in the headset frame until it is fine-tuned.
+HEADSET_B_MOUNT = HeadsetMount(offset_in_head=(0.0, 0.06, 0.09), pitch_deg=8.0)
+
+_MOUNTS = {"default": EGOBODY3M_MOUNT, "headset-b": HEADSET_B_MOUNT}
+
+
+def get_mount(name: str) -> HeadsetMount:
+    """How the synthetic rig ``name`` (``"default"`` or ``"headset-b"``) sits on the head."""
+    if name not in _MOUNTS:
+        raise ValueError(f"unknown synthetic rig {name!r}; known: {sorted(_MOUNTS)}")
+    return _MOUNTS[name]
 
 
 def get_rig(name: str, image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE, channels: int = 1) -> Rig:

@@ -1,6 +1,6 @@
 """Render a joint trajectory through a headset rig into a labelled :class:`~epfv2_zoo.data.batch.EgoBatch`.
 
-Frames and units: world y-up, metres; ``world_from_headset = world_from_head @ head_from_headset``
+Frames and units: world y-up, metres; ``world_from_headset = world_from_head @ head_from_headset(mount)``
 (:mod:`epfv2_zoo.data.synthetic.headset`); labels in the headset frame (x left, y up, z forward); 2D labels
 are the rig projection of the 3D labels (pixel centres at integers) and ``visibility`` is the camera
 model's validity *and* inside the image (it does not model occlusion). Batch size 1.
@@ -14,7 +14,7 @@ import torch
 
 from epfv2_zoo.body import EGOBODY3M_SKELETON, bone_lengths_of
 from epfv2_zoo.data.batch import EgoBatch
-from epfv2_zoo.data.synthetic.headset import head_pose_from_joints, headset_pose
+from epfv2_zoo.data.synthetic.headset import EGOBODY3M_MOUNT, HeadsetMount, head_pose_from_joints, headset_pose
 from epfv2_zoo.data.synthetic.render import BodyGeometry, RenderOutput, render_frames
 from epfv2_zoo.data.synthetic.rigs import default_rig
 from epfv2_zoo.data.synthetic.scene import Scene, get_style, sample_scene
@@ -70,7 +70,7 @@ def _subject_for(joints_world: Tensor, subject: Subject | None, seed: int) -> tu
 def render_sequence(joints_world: Tensor, rig: Rig | None = None, seed: int = 0,
                     world_from_head: Tensor | None = None, subject: Subject | None = None,
                     scene: Scene | None = None, domain: str = "default", sequence_id: str = "synthetic",
-                    frame_indices: Tensor | None = None) -> RenderedSequence:
+                    frame_indices: Tensor | None = None, mount: HeadsetMount = EGOBODY3M_MOUNT) -> RenderedSequence:
     """Like :func:`render_motion`, also returning the depth and hit maps of the renderer."""
     _check_joints(joints_world)
     t = joints_world.shape[0]
@@ -85,7 +85,7 @@ def render_sequence(joints_world: Tensor, rig: Rig | None = None, seed: int = 0,
         raise ValueError(f"frame_indices must be ({t},), got {tuple(frame_indices.shape)}")
     subject, height = _subject_for(joints_world, subject, seed)
     scene = scene if scene is not None else sample_scene(seed, get_style(domain))
-    world_from_headset = headset_pose(world_from_head.float())
+    world_from_headset = headset_pose(world_from_head.float(), mount)
     render = render_frames(rig, world_from_headset, body_geometry(joints_world, subject, rig.channels),
                            joints_world, scene, frame_indices, channels=rig.channels)
     rig_batch = rig.to_batch(1)
@@ -106,7 +106,7 @@ def render_sequence(joints_world: Tensor, rig: Rig | None = None, seed: int = 0,
 def render_motion(joints_world: Tensor, rig: Rig | None = None, seed: int = 0,
                   world_from_head: Tensor | None = None, subject: Subject | None = None,
                   scene: Scene | None = None, domain: str = "default", sequence_id: str = "synthetic",
-                  frame_indices: Tensor | None = None) -> EgoBatch:
+                  frame_indices: Tensor | None = None, mount: HeadsetMount = EGOBODY3M_MOUNT) -> EgoBatch:
     """Render joints through a headset rig into a labelled batch of one clip.
 
     Args:
@@ -121,6 +121,8 @@ def render_motion(joints_world: Tensor, rig: Rig | None = None, seed: int = 0,
         domain: ``"default"`` or ``"shifted"`` (ignored when ``scene`` is given).
         sequence_id: the batch's sequence id.
         frame_indices: ``(T,)`` frame numbers (default ``0..T-1``); noise and exposure depend on them.
+        mount: how the headset sits on the head (default: the EgoBody3M-like headset; ``get_mount("headset-b")``
+            for headset B).
 
     Returns:
         :class:`EgoBatch` with B = 1: images ``(1, T, V, C, H, W)`` in [0, 1], rig, world_from_headset
@@ -129,4 +131,4 @@ def render_motion(joints_world: Tensor, rig: Rig | None = None, seed: int = 0,
         length ratios), subject ``(1, 1)`` (height, m), sequence_ids, frame_indices.
     """
     return render_sequence(joints_world, rig, seed, world_from_head, subject, scene, domain, sequence_id,
-                           frame_indices).batch
+                           frame_indices, mount).batch
