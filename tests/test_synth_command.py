@@ -97,6 +97,31 @@ def test_round_trip_through_the_loader(exported: Path, reference: SyntheticEgoDa
     assert band <= 0.02 * len(loaded) * CLIP * 4 * 26
 
 
+def test_a_three_camera_headset_in_the_egobody3m_layout_round_trips(tmp_path: Path):
+    """Headset B written in EgoBody3M's layout (cam0..cam2) is read back with 3 views: the layout of the fine-tuning
+    recipe's own-headset data."""
+    out = tmp_path / "headset_b"
+    assert _synth(out, "--rig", "headset-b", "--sequences", "1", "--split", "headset_b_test", "--frames", str(CLIP),
+                  "--image-size", str(H), str(W), "--seed", str(SEED)) == 0
+    cfg = SyntheticConfig(image_size=(H, W), clip_len=CLIP, stride=CLIP, sequence_length=CLIP,
+                          headset_b_test_sequences=1, seed=SEED)
+    reference = SyntheticEgoDataset(cfg, "headset_b_test")[0]
+    loaded = EgoBody3MDataset(EgoBody3MConfig(root=str(out), rig_file=str(out / "rig.json"),
+                                              splits_file=str(out / "splits.json"), split="test", clip_len=CLIP,
+                                              image_size=(H, W)))
+    assert len(loaded) == 1
+    clip = loaded[0]
+    assert clip.images.shape == (1, CLIP, 3, 1, H, W) and clip.visibility.shape == (1, CLIP, 3, 26)
+    torch.testing.assert_close(clip.joints_headset, reference.joints_headset, atol=1e-4, rtol=0)
+    torch.testing.assert_close(clip.joints_2d, reference.joints_2d, atol=1e-3, rtol=0)
+    seq = next(p for p in out.iterdir() if p.is_dir())
+    (seq / "frame0001_cam2.jpg").unlink()  # the third camera's file is required like the others
+    with pytest.raises(ValueError, match="frame0001_cam2.jpg"):
+        EgoBody3MDataset(EgoBody3MConfig(root=str(out), rig_file=str(out / "rig.json"),
+                                         splits_file=str(out / "splits.json"), split="test", clip_len=CLIP,
+                                         image_size=(H, W)))
+
+
 def test_same_seed_same_files(tmp_path: Path):
     args = ("--sequences", "1", "--frames", "2", "--image-size", "24", "32")
     assert _synth(tmp_path / "a", *args) == 0 and _synth(tmp_path / "b", *args) == 0

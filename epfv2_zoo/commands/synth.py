@@ -5,7 +5,7 @@
   the EgoBody3M layout (:mod:`epfv2_zoo.data.synthetic.export`): ``DIR/<seq_id>/frameNNNN_cam{k}.jpg`` +
   ``frameNNNN.json``, ``DIR/rig.json`` and ``DIR/splits.json``. Read it back with
   ``EgoBody3MDataset(EgoBody3MConfig(root=DIR, rig_file=DIR/rig.json, splits_file=DIR/splits.json, ...))``
-  (the loader takes 4-camera rigs, i.e. ``--rig default``). Same seed, same files.
+  (any camera count: ``--rig headset-b`` gives cam0..cam2). Same seed, same files.
 * ``epfv2 synth --preview out.png [--rig ...] [--split ...] [--image-size H W] [--seed S] [--frame K]`` draws
   the views of frame ``K`` (default: the middle of a ``--frames`` sequence) of sequence 0 of the split with
   the ground-truth 2D joints (visible ones), with :func:`epfv2_zoo.viz.draw_views`.

@@ -11,7 +11,9 @@ Conventions and decisions (stated once here):
 * Frames: ``world_from_headset_xf_cm`` maps headset points to the (y-up) world; joints in the headset frame
   (x left, y up, z forward) are ``invert(world_from_headset) @ joints_world``.
 * Views: view ``k`` is ``cam{k}``; the rig file (written by ``epfv2 calibrate`` or by hand, see
-  :mod:`epfv2_zoo.geometry.rig`) lists the cameras in that order at their native image sizes.
+  :mod:`epfv2_zoo.geometry.rig`) lists the cameras in that order at their native image sizes. EgoBody3M has 4; a
+  headset recorded in the same layout (``frameNNNN_cam{k}.jpg`` and ``projected_joint_positions_cam{k}_px`` for
+  each of its cameras) is read with as many views as its rig file lists.
 * 2D labels: the shipped ``projected_joint_positions_cam{k}_px`` ``(u, v, depth_cm)``; ``visibility`` is
   ``depth > 0`` and inside the native image, ``0 <= u < W``, ``0 <= v < H`` (the extent the shipped pixels
   use, see :func:`_on_sensor`). Each view is resized (``"resize"``: per-axis stretch) or
@@ -108,10 +110,10 @@ class EgoBody3MConfig:
         self.annotation_levels_allowed = tuple(int(a) for a in self.annotation_levels_allowed)
 
 
-def read_frame_checked(path: Path) -> EgoBody3MFrame:
+def read_frame_checked(path: Path, num_cameras: int = NUM_CAMERAS) -> EgoBody3MFrame:
     """:func:`~epfv2_zoo.data.egobody3m_meta.read_frame`, with unreadable files also raising ``ValueError``."""
     try:
-        return read_frame(path)
+        return read_frame(path, num_cameras)
     except (OSError, UnicodeDecodeError) as e:
         raise ValueError(f"cannot read frame JSON {path}: {e}") from None
 
@@ -149,9 +151,9 @@ def _consecutive_runs(numbers: list[int]) -> list[list[int]]:
 class EgoBody3MDataset(SkippingDataset):
     """EgoBody3M clips as single-sample :class:`EgoBatch` es (``B = 1``; batch with ``collate_batches``).
 
-    Each sample: ``images (1, T, 4, 1, H, W)`` in [0, 1]; ``rig`` (the fitted rig at ``image_size``);
-    ``world_from_headset (1, T, 4, 4)`` m; ``joints_world`` / ``joints_headset (1, T, 26, 3)`` m;
-    ``joints_2d (1, T, 4, 26, 2)`` px of the fitted images; ``visibility (1, T, 4, 26)``;
+    Each sample (V = the rig file's cameras, 4 for EgoBody3M): ``images (1, T, V, 1, H, W)`` in [0, 1]; ``rig`` (the
+    fitted rig at ``image_size``); ``world_from_headset (1, T, 4, 4)`` m; ``joints_world`` / ``joints_headset
+    (1, T, 26, 3)`` m; ``joints_2d (1, T, V, 26, 2)`` px of the fitted images; ``visibility (1, T, V, 26)``;
     ``joint_valid (1, T, 26)``; ``frame_valid (1, T)``; ``sequence_ids [seq]``; ``frame_indices (1, T)``
     (the JSON ``frame_index``).
     """
@@ -161,9 +163,8 @@ class EgoBody3MDataset(SkippingDataset):
         self.cfg = cfg
         self.root = Path(cfg.root)
         native = Rig.load(cfg.rig_file)
-        if native.num_views != NUM_CAMERAS:
-            raise ValueError(f"{cfg.rig_file}: EgoBody3M needs {NUM_CAMERAS} cameras (cam0..cam3), "
-                             f"the rig has {native.num_views}")
+        # View k is cam{k} of the rig file: EgoBody3M has 4; another headset recorded in the same layout (the
+        # fine-tuning recipe's data) has as many as its rig file lists.
         self.native_rig = native
         self.plans, self.rig = fit_rig(native, cfg.image_size, cfg.resize_mode)
         self._rig_batch = self.rig.to_batch(1)
@@ -203,7 +204,7 @@ class EgoBody3MDataset(SkippingDataset):
             for run in runs:
                 for start in range(0, len(run) - cfg.clip_len + 1, stride):
                     frames = tuple(run[start:start + cfg.clip_len])
-                    missing = [self._image_name(n, k) for n in frames for k in range(NUM_CAMERAS)
+                    missing = [self._image_name(n, k) for n in frames for k in range(self.native_rig.num_views)
                                if self._image_name(n, k) not in names]
                     if missing:
                         self._fail(f"missing image file {seq_dir / missing[0]}"
@@ -248,7 +249,7 @@ class EgoBody3MDataset(SkippingDataset):
         seq_dir = self.root / clip.sequence
         images, records = [], []
         for n in clip.frames:
-            records.append(read_frame_checked(self._json_path(clip.sequence, n)))
+            records.append(read_frame_checked(self._json_path(clip.sequence, n), self.native_rig.num_views))
             views = []
             for k, (cam, plan) in enumerate(zip(self.native_rig.cameras, self.plans)):
                 img = read_image(seq_dir / self._image_name(n, k), self.native_rig.channels, (cam.width, cam.height))

@@ -34,8 +34,8 @@ FRAME_GLOB = "frame[0-9][0-9][0-9][0-9].json"
 class EgoBody3MFrame:
     """One frame's metadata, converted to metres.
 
-    ``world_from_headset (4, 4)``; ``joints_world (26, 3)``; ``projected (4, 26, 3)`` = per camera
-    ``(u px, v px, depth m)``.
+    ``world_from_headset (4, 4)``; ``joints_world (26, 3)``; ``projected (V, 26, 3)`` = per camera
+    ``(u px, v px, depth m)`` (V = 4 for EgoBody3M; another headset in the same layout has its own count).
     """
 
     path: Path
@@ -74,8 +74,12 @@ def _integer(path: Path, data: dict, key: str) -> int:
     return value
 
 
-def read_frame(path: str | Path) -> EgoBody3MFrame:
-    """Parse one ``frameNNNN.json``; ``ValueError`` naming the file (and key) on malformed content."""
+def read_frame(path: str | Path, num_cameras: int = len(EGOBODY3M_CAMERA_NAMES)) -> EgoBody3MFrame:
+    """Parse one ``frameNNNN.json`` with ``projected_joint_positions_cam{k}_px`` for ``k < num_cameras`` (4 in
+    EgoBody3M; the same layout serves a headset with another camera count); ``ValueError`` naming the file (and key)
+    on malformed content."""
+    if num_cameras < 1:
+        raise ValueError(f"num_cameras must be >= 1, got {num_cameras}")
     path = Path(path)
     try:
         data = json.loads(path.read_text())
@@ -87,8 +91,8 @@ def read_frame(path: str | Path) -> EgoBody3MFrame:
     check_rigid(world_from_headset, name=f"{path}: world_from_headset_xf_cm")
     joints = _matrix(path, data, "joint_positions_world_cm", (EGOBODY3M_NUM_JOINTS, 3)) / 100.0
     projected = torch.stack([
-        _matrix(path, data, f"projected_joint_positions_{cam}_px", (EGOBODY3M_NUM_JOINTS, 3))
-        for cam in EGOBODY3M_CAMERA_NAMES
+        _matrix(path, data, f"projected_joint_positions_cam{k}_px", (EGOBODY3M_NUM_JOINTS, 3))
+        for k in range(num_cameras)
     ])
     projected[..., 2] = projected[..., 2] / 100.0
     return EgoBody3MFrame(
