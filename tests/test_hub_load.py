@@ -134,8 +134,11 @@ def test_load_by_name_in_a_fresh_offline_process_matches(hub, tmp_path):
     with torch.no_grad():
         expected = hub["model"](images, rig_batch, pose)
     torch.save({"images": images, "pose": pose}, tmp_path / "input.pt")
+    # Bitwise equality needs the same CPU thread count (reduction order) in both processes; an earlier test may have
+    # changed this process's, so the child uses whatever it is now.
     script = textwrap.dedent(f"""
         import sys, torch
+        torch.set_num_threads({torch.get_num_threads()})
         import epfv2_zoo
         folder_model = epfv2_zoo.load({str(hub['folder'])!r})
         assert 'lightning' not in sys.modules, 'loading from a folder imported lightning'

@@ -224,19 +224,23 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
 
 
 def run_latency(s: LatencySettings, log: Callable[[str], None] = print) -> LatencyReport:
-    """Measure every model of ``s`` (and the GEMM peak) in this process."""
+    """Measure every model of ``s`` (and the GEMM peak) in this process (``s.threads`` applies only meanwhile)."""
     import torch
 
+    before = torch.get_num_threads()
     if s.threads is not None:
         torch.set_num_threads(s.threads)
-    threads = torch.get_num_threads()
-    peak = gemm_peak_gflops(s.gemm_size)
-    log(f"float32 GEMM peak ({s.gemm_size}^2 torch.mm, {threads} threads): {peak:.1f} GFLOP/s")
-    report = LatencyReport(machine=machine_info(threads), gemm_peak_gflops=peak, settings=asdict(s))
-    for name in s.models:
-        t0 = time.perf_counter()
-        report.models.append(measure_model(name, s, peak, threads))
-        log(f"measured {name} in {time.perf_counter() - t0:.0f} s")
+    try:
+        threads = torch.get_num_threads()
+        peak = gemm_peak_gflops(s.gemm_size)
+        log(f"float32 GEMM peak ({s.gemm_size}^2 torch.mm, {threads} threads): {peak:.1f} GFLOP/s")
+        report = LatencyReport(machine=machine_info(threads), gemm_peak_gflops=peak, settings=asdict(s))
+        for name in s.models:
+            t0 = time.perf_counter()
+            report.models.append(measure_model(name, s, peak, threads))
+            log(f"measured {name} in {time.perf_counter() - t0:.0f} s")
+    finally:
+        torch.set_num_threads(before)
     return report
 
 
