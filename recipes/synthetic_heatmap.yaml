@@ -1,18 +1,19 @@
-# Smoke recipe for encoder heatmap pre-training (EgoPoseFormer v1's first stage) on the built-in synthetic rig:
-# timm's tiny test_resnet (the epfv2-tiny backbone), 4 views of 96x128, 26 joint heatmaps at 24x32.
-# Runs in about 6 minutes on 2 shared CPU cores (measured: 300 steps in 12 min). Then (once EPFv2Supervised has
-# encoder_from): epfv2 fit --config recipes/synthetic_tiny.yaml
-#   --model.init_args.encoder_from runs/synthetic_heatmap/checkpoints/last.ckpt
-# epfv2 fit --config recipes/synthetic_heatmap.yaml
+# Encoder heatmap pre-training (EgoPoseFormer v1's first stage) on the built-in synthetic rig, sized for
+# recipes/synthetic_small.yaml: timm's tiny test_resnet (the epfv2-tiny backbone), 4 views of 64x96, 26 joint
+# heatmaps at 16x24. Measured here: 2000 steps in about 6 minutes on one shared CPU thread, validation 2D error
+# 3.70 px at step 1000 and 3.83 px at step 2000 (4.51 px after 600 steps). Then initialise the small EPFv2's
+# backbone from it:
+#   epfv2 fit --config recipes/synthetic_heatmap.yaml
+#   epfv2 fit --config recipes/synthetic_small.yaml --model.init_args.encoder_from runs/synthetic_heatmap/checkpoints/last.ckpt
 seed_everything: 0                 # one seed for weights, data order and augmentation
 trainer:
-  max_steps: 150                   # optimiser steps (train loss plateaus on 4 sequences; val error ~10-11 px)
+  max_steps: 2000                  # optimiser steps (validation error is flat from step 1000 on)
   accelerator: cpu
   devices: 1
   precision: 32-true               # "bf16-mixed" for bf16 autocast
   gradient_clip_val: 1.0           # global gradient-norm clipping
   log_every_n_steps: 10
-  val_check_interval: 50           # validate every N training steps
+  val_check_interval: 500          # validate every N training steps
   check_val_every_n_epoch: null    # (so val_check_interval counts steps across epochs)
   deterministic: true
   default_root_dir: runs/synthetic_heatmap
@@ -26,17 +27,17 @@ model:
   init_args:
     arch: epfv2-tiny               # registered architecture whose backbone is pre-trained (epfv2 info --list)
     overrides:                     # config switches, "section__field": value
-      image_size: [96, 128]        # must equal the data's image_size
-      backbone__image_size: [96, 128]
-    heatmap_size: [24, 32]         # (h, w) of every joint heatmap: a quarter of the input, as EPFv1
-    sigma: 1.5                     # target Gaussian std, heatmap pixels
+      image_size: [64, 96]         # must equal the data's image_size (and synthetic_small's)
+      backbone__image_size: [64, 96]
+    heatmap_size: [16, 24]         # (h, w) of every joint heatmap: a quarter of the input, as EPFv1
+    sigma: 1.0                     # target Gaussian std, heatmap pixels
     loss_weight: 10.0              # MSE x 10 (EPFv1)
     invisible_weight: 0.0          # joints outside a view: zero target with zero weight (masked)
     joints: null                   # null: all 26 joints of the architecture's skeleton
     head_channels: 64              # width of the deconvolution head
     recipe: synthetic_heatmap
     optim:
-      lr: 0.001                    # AdamW learning rate
+      lr: 0.002                    # AdamW learning rate
       weight_decay: 0.005          # EPFv1 heatmap stage (not applied to norms, biases, embeddings)
       warmup_steps: 20             # linear warm-up steps
       decay: cosine                # then cosine to min_lr_ratio * lr
@@ -44,12 +45,12 @@ data:
   class_path: epfv2_zoo.train.data.SyntheticDataModule
   init_args:
     config:
-      image_size: [96, 128]        # (H, W) of every view
+      image_size: [64, 96]         # (H, W) of every view
       clip_len: 1                  # frames per clip: heatmaps are per frame
       stride: 2                    # frames between clip starts
-      sequence_length: 40          # frames per synthetic sequence
-      train_sequences: 4
-      val_sequences: 1
+      sequence_length: 32          # frames per synthetic sequence
+      train_sequences: 96          # the same number of subjects x motions as synthetic_small
+      val_sequences: 2
       test_sequences: 1
       rig: default                 # the EgoBody3M-like 4-camera rig
     batch_size: 8                  # clips per batch: 8 x 1 frame x 4 views = 32 images
