@@ -1,5 +1,6 @@
-# Fine-tuning recipes/synthetic_small.yaml's model on the synthetic 3-camera headset-B (Kannala-Brandt cameras,
-# placed differently from the default rig's 4 Double Sphere cameras): the CPU-sized counterpart of
+# Fine-tuning recipes/synthetic_small.yaml's model on the synthetic 3-camera headset-B: Kannala-Brandt cameras placed
+# differently from the default rig's 4 Double Sphere cameras, and a device worn differently on the head (2 cm lower,
+# 2.5 cm further forward, tilted 8 degrees down: HEADSET_B_MOUNT). The CPU-sized counterpart of
 # recipes/synthetic_finetune_headset_b.yaml (same budget and data, the small model at 64x96). The camera embeddings
 # and the V*C -> C fusion are adapted to 3 views (epfv2_zoo/models/adapt.py). Start from the published small model:
 #   epfv2 fit  --config recipes/synthetic_small.yaml
@@ -36,8 +37,13 @@ model:
       decoder__window: 8           # as in synthetic_small
     recipe: recipes/synthetic_finetune_headset_b_small.yaml
     metric_units: cm
+    schedule:                      # the starting model finished Eq. 12's schedules (w_d = 0, uncertainty attached):
+      w_d_start: 0.0               # continue there; restarting them (w_d 1 -> 0, detached -> attached) scored worse
+      w_d_end: 0.0                 # on headset-B's validation split (README, "Fine-tune on your own headset")
+      detach_start: 0.0
+      detach_end: 0.0
     optim:
-      lr: 0.0005                   # lower than from scratch
+      lr: 0.0003                   # chosen on headset-B's validation split from 1e-4, 3e-4, 5e-4 (small model)
       weight_decay: 0.0005
       warmup_steps: 20
       decay: cosine
@@ -45,14 +51,15 @@ data:
   class_path: epfv2_zoo.train.data.SyntheticDataModule
   init_args:
     train_split: headset_b_train   # clips rendered through headset-B
-    val_split: headset_b_test
+    val_split: headset_b_val     # 4 held-out headset-B sequences for choosing settings
     test_split: headset_b_test
     config:
       image_size: [64, 96]
       clip_len: 8
       stride: 4
       sequence_length: 96
-      headset_b_train_sequences: 4
+      headset_b_train_sequences: 32  # ~100 s of new-headset data (4 sequences, 13 s, overfit: README)
+      headset_b_val_sequences: 4
       headset_b_test_sequences: 4
       seed: 0
     batch_size: 4

@@ -7,6 +7,8 @@ import importlib.util
 import json
 from pathlib import Path
 
+import yaml
+
 REPO = Path(__file__).resolve().parents[1]
 SIZE = {"image_size": [64, 96], "backbone__image_size": [64, 96]}
 
@@ -58,4 +60,6 @@ def test_micro_finetune_benchmark(tmp_path):
         assert ckpt["hyper_parameters"]["freeze_backbone"] == (kind == "ft")  # scratch always trains its backbone
         return ckpt["hyper_parameters"]["optim"]["lr"]
 
-    assert lr("scratch", 1) == 0.002 and lr("ft", 1) == 0.0005  # --scratch-lr reaches only the scratch runs
+    recipe_lr = yaml.safe_load((REPO / "recipes" / "synthetic_finetune_headset_b_small.yaml").read_text())[
+        "model"]["init_args"]["optim"]["lr"]
+    assert lr("scratch", 1) == 0.002 and lr("ft", 1) == recipe_lr != 0.002  # --scratch-lr reaches only scratch runs
