@@ -1,6 +1,6 @@
 # Encoder heatmap pre-training (EgoPoseFormer v1's first stage) on the built-in synthetic rig, sized for
 # recipes/synthetic_small.yaml: timm's tiny test_resnet (the epfv2-tiny backbone), 4 views of 64x96, 26 joint
-# heatmaps at 16x24. Measured here: 2000 steps in about 6 minutes on one shared CPU thread, validation 2D error
+# heatmaps at 16x24. Measured here: 2000 steps in about 7 minutes on one shared CPU thread, validation 2D error
 # 3.70 px at step 1000 and 3.83 px at step 2000 (4.51 px after 600 steps). Then initialise the small EPFv2's
 # backbone from it:
 #   epfv2 fit --config recipes/synthetic_heatmap.yaml
