@@ -1,7 +1,8 @@
 """Fine-tuning on a new headset, measured: fine-tuned vs zero-shot vs from scratch on the synthetic headset-B.
 
 Starts from a trained 4-camera model (a published folder or name), adapts it to headset-B's 3 cameras
-(epfv2_zoo/models/adapt.py) and compares, on the headset-B test split, with the same budget (the recipe's steps):
+(epfv2_zoo/models/adapt.py) and compares, on the recipe's test split (headset-B's, worn as its own mount unless
+``--set --data.init_args.config.headset_b_mount default``), with the same budget (the recipe's steps):
 
 * zero-shot: the adapted model without any training on headset-B;
 * fine-tuned: the adapted model trained with recipes/synthetic_finetune_headset_b.yaml;
@@ -104,7 +105,7 @@ def main(argv: list[str] | None = None) -> None:
                 _test(recipe, None, _fit(recipe, None, args.steps, seed, run / "scratch", scratch_extra),
                       run / "scratch", scratch_extra))
     text = table(rows)
-    print(f"\nheadset-B test split (3 Kannala-Brandt cameras), cm, seeds {args.seeds}:\n" + text)
+    print(f"\nheadset-B (3 Kannala-Brandt cameras), the recipe's test split, cm, seeds {args.seeds}:\n" + text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps({"init_from": args.init_from, "steps": args.steps, "seeds": args.seeds,
                                           "recipe": args.recipe, "set": list(args.set), "scratch_lr": args.scratch_lr, "runs": rows, "table": text}, indent=2) + "\n")
