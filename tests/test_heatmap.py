@@ -124,6 +124,18 @@ def test_round_trip_into_epfv2_tiny(checkpoint):
         assert torch.equal(v, trained[k]), k
 
 
+def test_the_training_system_loads_the_encoder_and_refuses_it_with_init_from(checkpoint, tmp_path):
+    from epfv2_zoo.train.supervised import EPFv2Supervised
+
+    path, trained = checkpoint
+    system = EPFv2Supervised("epfv2-tiny", encoder_from=str(path), freeze_backbone=True)
+    for k, v in system.model.backbone.state_dict().items():
+        assert torch.equal(v, trained[k]), k
+    assert not any(p.requires_grad for p in system.model.backbone.parameters())
+    with pytest.raises(ValueError, match="init_from .* and encoder_from .* both set the backbone"):
+        EPFv2Supervised("epfv2-tiny", init_from=str(tmp_path / "published"), encoder_from=str(path))
+
+
 def test_safetensors_with_model_prefix(tmp_path, checkpoint):
     _, trained = checkpoint
     path = tmp_path / "supervised_like.safetensors"

@@ -91,7 +91,7 @@ class EPFv2Supervised(L.LightningModule):
             ablation of the paper is one such switch); type-checked against the config.
         init_from: start from published weights (name, ``hf-hub:org/repo@rev`` or folder; through ``epfv2_zoo.load``).
         encoder_from: initialise the backbone from an encoder heatmap pre-training checkpoint (strict load,
-            explicit prefix remap; ``epfv2_zoo.models.encoder_io``).
+            explicit prefix remap; ``epfv2_zoo.models.encoder_io``). Not together with ``init_from`` (ValueError).
         freeze_backbone: keep the image encoder fixed (fine-tuning on little data), its BatchNorm statistics included.
         trainable: train only the parameters whose name matches one of these regular expressions (``re.search`` on
             ``model.named_parameters()`` names), e.g. ``["^camera_embedding_", "cross_attn\\.out_proj\\."]`` for the
@@ -109,6 +109,10 @@ class EPFv2Supervised(L.LightningModule):
                  metric_units: Literal["cm", "mm"] = "cm", recipe: str | None = None,
                  trainable: list[str] | None = None) -> None:
         super().__init__()
+        if init_from is not None and encoder_from is not None:
+            raise ValueError(f"init_from ({init_from!r}) and encoder_from ({encoder_from!r}) both set the backbone: the "
+                             "encoder would silently replace the published one. Set encoder_from to null to start from "
+                             "init_from, or init_from to null to start from the encoder")
         self.save_hyperparameters()
         self.loss_cfg = loss or EPFv2LossConfig()
         self.schedule_cfg = schedule or LossScheduleConfig()
