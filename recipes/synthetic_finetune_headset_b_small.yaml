@@ -43,7 +43,8 @@ model:
       detach_start: 0.0
       detach_end: 0.0
     optim:
-      lr: 0.0003                   # chosen on headset-B's validation split from 1e-4, 3e-4, 5e-4 (small model)
+      lr: 0.0003                   # chosen on headset-B's validation split for the end-to-end small model (1e-4, 3e-4,
+                                   # 5e-4 tried); for the two-stage one the same split chose 5e-4 (README)
       weight_decay: 0.0005
       warmup_steps: 20
       decay: cosine

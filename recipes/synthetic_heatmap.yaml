@@ -1,10 +1,10 @@
 # Encoder heatmap pre-training (EgoPoseFormer v1's first stage) on the built-in synthetic rig, sized for
 # recipes/synthetic_small.yaml: timm's tiny test_resnet (the epfv2-tiny backbone), 4 views of 64x96, 26 joint
-# heatmaps at 16x24. Measured here: 2000 steps in about 7 minutes on one shared CPU thread, validation 2D error
-# 3.70 px at step 1000 and 3.83 px at step 2000 (4.51 px after 600 steps). Then initialise the small EPFv2's
-# backbone from it:
+# heatmaps at 16x24. Measured here: 2000 steps in about 7 minutes on one shared CPU thread (5 minutes on two),
+# validation 2D error 3.70 / 3.84 px at step 1000 and 3.83 / 3.92 px at step 2000 in those two runs (the thread
+# count changes the float rounding); 4.51 px after 600 steps. recipes/synthetic_small.yaml then loads the backbone:
 #   epfv2 fit --config recipes/synthetic_heatmap.yaml
-#   epfv2 fit --config recipes/synthetic_small.yaml --model.init_args.encoder_from runs/synthetic_heatmap/checkpoints/last.ckpt
+#   epfv2 fit --config recipes/synthetic_small.yaml     # encoder_from: runs/synthetic_heatmap/checkpoints/last.ckpt
 seed_everything: 0                 # one seed for weights, data order and augmentation
 trainer:
   max_steps: 2000                  # optimiser steps (validation error is flat from step 1000 on)

@@ -1,9 +1,13 @@
-# A small EPFv2 that learns on the synthetic rig within minutes on a 2-core CPU: epfv2-tiny's decoder and heads
-# (C = 32, 1 + 1 layers, FK param head, uncertainty, headset query, causal temporal attention) on timm's test_resnet
-# (stride 16), fed the rig's 4 views at 64x96. The same objective and schedules as recipes/synthetic_r18.yaml.
-# Why it exists: from random init (no ImageNet weights offline) a ResNet-18 EPFv2 does not leave the mean-pose
-# baseline within CPU budgets (README, "What trains on 2 cores"); this one does. It is also the starting model of
-# the headset-B fine-tuning measurement.
+# A small EPFv2 that learns from its images on the synthetic rig within minutes on a 2-core CPU: epfv2-tiny's decoder
+# and heads (C = 32, 1 + 1 layers, FK param head, uncertainty, headset query, causal temporal attention) on timm's
+# test_resnet (stride 16), fed the rig's 4 views at 64x96. The same objective and schedules as
+# recipes/synthetic_r18.yaml. Two stages, as in the paper (which follows EgoPoseFormer v1): the backbone is first
+# pre-trained on 2D joint heatmaps (recipes/synthetic_heatmap.yaml) and kept frozen here. Trained end to end from
+# random init instead (encoder_from null, freeze_backbone false), the same model learns to ignore its images and
+# predicts from the headset trajectory alone (README, "What trains on 2 cores"). From random init a ResNet-18 EPFv2
+# does not leave the mean-pose baseline within CPU budgets. It is also the starting model of the headset-B
+# fine-tuning measurement.
+#   epfv2 fit  --config recipes/synthetic_heatmap.yaml
 #   epfv2 fit  --config recipes/synthetic_small.yaml
 #   epfv2 test --config recipes/synthetic_small.yaml --ckpt_path runs/synthetic_small/checkpoints/last.ckpt
 seed_everything: 0                 # one seed for weights, data order and augmentation
@@ -30,6 +34,8 @@ model:
   class_path: epfv2_zoo.train.supervised.EPFv2Supervised
   init_args:
     arch: epfv2-tiny               # registered architecture (epfv2 info --list)
+    encoder_from: runs/synthetic_heatmap/checkpoints/last.ckpt   # the heatmap-pre-trained backbone (strict load)
+    freeze_backbone: true          # keep it (and its BatchNorm statistics) fixed: trained jointly, it is unlearnt
     overrides:                     # config switches, "section__field": value
       num_views: 4                 # the rig's 4 cameras (the preset has 2)
       image_size: [64, 96]         # model input (H, W); multiples of the backbone stride (16)

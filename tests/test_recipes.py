@@ -20,7 +20,7 @@ SIZE = {"image_size": [64, 96], "backbone__image_size": [64, 96]}
 FAST_DEV_RUN = {
     "synthetic_tiny": ("smoke_data", {}, []),
     "synthetic_r18": ("smoke_data", SIZE, []),
-    "synthetic_small": ("smoke_data", {}, []),
+    "synthetic_small": ("smoke_data", {}, ["ENCODER"]),
     "synthetic_mnv4s": ("smoke_data", SIZE, []),
     "synthetic_teacher_r50": ("smoke_data", SIZE, []),
     "synthetic_sf": ("smoke_data", SIZE, []),
@@ -82,7 +82,21 @@ def published(tmp_path_factory):
     return out
 
 
-def _run(name: str, spec, published, tmp_path):
+@pytest.fixture(scope="module")
+def heatmap_encoder(tmp_path_factory):
+    """A heatmap pre-training checkpoint of epfv2-tiny at 64x96 from recipes/synthetic_heatmap.yaml (one step): the
+    first stage of the two-stage synthetic_small recipe."""
+    root = tmp_path_factory.mktemp("heatmap")
+    main(["fit", "--config", str(REPO / "recipes" / "synthetic_heatmap.yaml"), "--trainer.fast_dev_run", "true",
+          "--trainer.default_root_dir", str(root), f"--trainer.callbacks.dirpath={root / 'checkpoints'}",
+          "--trainer.logger", "false", "--trainer.enable_progress_bar", "false", "--model.init_args.head_channels", "16",
+          "--data.init_args.config.sequence_length", "2", "--data.init_args.config.train_sequences", "1",
+          "--data.init_args.config.val_sequences", "1", "--data.init_args.config.test_sequences", "0",
+          "--data.init_args.batch_size", "2"])
+    return str(root / "checkpoints" / "last.ckpt")
+
+
+def _run(name: str, spec, published, tmp_path, request=None):
     fixture, extra_overrides, extra = spec
     path = REPO / "recipes" / f"{name}.yaml"
     recipe = yaml.safe_load(path.read_text())
@@ -100,14 +114,16 @@ def _run(name: str, spec, published, tmp_path):
             args += ["--model.init_args.init_from", published["teacher"]]
         elif item == "INIT":
             args += ["--model.init_args.init_from", published["r18"]]
+        elif item == "ENCODER":
+            args += ["--model.init_args.encoder_from", request.getfixturevalue("heatmap_encoder")]
         else:
             args.append(item)
     main(args)
 
 
 @pytest.mark.parametrize("name", sorted(FAST_DEV_RUN))
-def test_recipe_fast_dev_run(name, published, tmp_path):
-    _run(name, FAST_DEV_RUN[name], published, tmp_path)
+def test_recipe_fast_dev_run(name, published, tmp_path, request):
+    _run(name, FAST_DEV_RUN[name], published, tmp_path, request)
 
 
 @pytest.mark.large
