@@ -1,7 +1,10 @@
-"""The mean-pose baseline: the error of predicting the mean training pose for every frame, without any image.
+"""Baselines a synthetic-rig number must be read against.
 
-A model's synthetic-rig numbers only say something about what it learnt from the images once they are below this
-floor; the ablation study and ``benchmarks/mean_pose.py`` report it beside the trained models.
+* The mean-pose baseline: the error of predicting the mean training pose for every frame, without any image. A model's
+  numbers only say something once they are below this floor; the ablation study and ``benchmarks/mean_pose.py``
+  report it beside the trained models.
+* The image probe (:func:`image_probe_metrics`, ``benchmarks/image_reliance.py``): the same model scored with blank
+  or another clip's images, which tells what the image pathway contributes beyond the headset trajectory.
 """
 
 from __future__ import annotations
