@@ -53,7 +53,6 @@ from epfv2_zoo.geometry.transforms import apply_transform, invert_transform
 Tensor = torch.Tensor
 
 NUM_JOINTS = EGOBODY3M_NUM_JOINTS
-NUM_CAMERAS = 4
 FRAME_JSON = re.compile(r"^frame(\d+)\.json$")
 Split = Literal["train", "validation", "test"]
 
@@ -110,7 +109,7 @@ class EgoBody3MConfig:
         self.annotation_levels_allowed = tuple(int(a) for a in self.annotation_levels_allowed)
 
 
-def read_frame_checked(path: Path, num_cameras: int = NUM_CAMERAS) -> EgoBody3MFrame:
+def read_frame_checked(path: Path, num_cameras: int) -> EgoBody3MFrame:
     """:func:`~epfv2_zoo.data.egobody3m_meta.read_frame`, with unreadable files also raising ``ValueError``."""
     try:
         return read_frame(path, num_cameras)
