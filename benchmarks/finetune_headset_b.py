@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 RECIPE = str(Path(__file__).resolve().parents[1] / "recipes" / "synthetic_finetune_headset_b.yaml")
@@ -56,18 +55,12 @@ def _fit(recipe: str, init_from: str | None, steps: int, seed: int, root: Path, 
     return str(root / "ckpt" / "last.ckpt")
 
 
-def _stats(values: list[float]) -> str:
-    mean = sum(values) / len(values)
-    if len(values) < 2:
-        return f"{mean:.2f}"
-    std = math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1))
-    return f"{mean:.2f} ± {std:.2f}"
-
-
 def table(rows: dict[str, list[dict[str, float]]]) -> str:
     """Markdown table: one row per model, mean ± std over its runs for every metric of ``KEYS``."""
+    from epfv2_zoo.train.ablations import Stats
+
     lines = ["| model | runs | " + " | ".join(KEYS) + " |", "|" + "---|" * (len(KEYS) + 2)]
-    lines += [f"| {name} | {len(runs)} | " + " | ".join(_stats([r[k] for r in runs]) for k in KEYS) + " |"
+    lines += [f"| {name} | {len(runs)} | " + " | ".join(Stats.of([r[k] for r in runs]).text() for k in KEYS) + " |"
               for name, runs in rows.items()]
     return "\n".join(lines)
 
@@ -107,8 +100,9 @@ def main(argv: list[str] | None = None) -> None:
     text = table(rows)
     print(f"\nheadset-B (3 Kannala-Brandt cameras), the recipe's test split, cm, seeds {args.seeds}:\n" + text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps({"init_from": args.init_from, "steps": args.steps, "seeds": args.seeds,
-                                          "recipe": args.recipe, "set": list(args.set), "scratch_lr": args.scratch_lr, "runs": rows, "table": text}, indent=2) + "\n")
+    record = {"init_from": args.init_from, "steps": args.steps, "seeds": args.seeds, "recipe": args.recipe,
+              "set": list(args.set), "scratch_lr": args.scratch_lr, "runs": rows, "table": text}
+    Path(args.out).write_text(json.dumps(record, indent=2) + "\n")
 
 
 if __name__ == "__main__":

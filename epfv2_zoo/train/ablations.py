@@ -529,6 +529,10 @@ class Stats:
         std = math.sqrt(sum((x - mean) ** 2 for x in values) / (n - 1)) if n > 1 else None
         return cls(mean, std, n)
 
+    def text(self) -> str:
+        """``"mean ± std"`` to 2 decimals, or just the mean for one value."""
+        return f"{self.mean:.2f}" if self.std is None else f"{self.mean:.2f} ± {self.std:.2f}"
+
 
 @dataclass(frozen=True)
 class Verdict:
@@ -592,7 +596,7 @@ def summarise(study: Study, results: dict[str, list[dict[str, Any]]]) -> dict[st
 def _cell(m: dict[str, Any] | None) -> str:
     if m is None:
         return "not run"
-    return f"{m['mean']:.2f}" if m["std"] is None else f"{m['mean']:.2f} ± {m['std']:.2f}"
+    return Stats(**m).text()
 
 
 def _paper_cell(x: float | None) -> str:
