@@ -28,8 +28,7 @@ def table(rows: dict[str, dict[str, float]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
-    import torch
-
+    from epfv2_zoo.hub.publish import read_checkpoint
     from epfv2_zoo.train.baseline import image_probe_metrics, mean_pose_metrics
     from epfv2_zoo.train.cli import lightning_cli
 
@@ -43,9 +42,8 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
         return {}
     cli = lightning_cli(rest, run=False)
     dm, module = cli.datamodule, cli.model
-    if args.ckpt:
-        state = torch.load(args.ckpt, map_location="cpu", weights_only=False)["state_dict"]
-        module.load_state_dict(state, strict=True)
+    if args.ckpt:  # the network's weights, through the same weights-only reader as `epfv2 publish`
+        module.model.load_state_dict(read_checkpoint(args.ckpt).state_dict, strict=True)
     units = module.hparams.get("metric_units", "cm")
     test = dm.dataset("test")
     rows = image_probe_metrics(module.model, test, units=units)

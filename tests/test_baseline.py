@@ -112,3 +112,20 @@ def test_image_reliance_command_on_a_recipe(capsys):
     assert set(rows) == {"real", "blank", "other_clip", "mean training pose (no input)"}
     out = capsys.readouterr().out
     assert "| blank |" in out and "| mean training pose (no input) |" in out
+
+
+def test_image_reliance_scores_a_checkpoint(tmp_path):
+    """--ckpt evaluates that checkpoint's network, not the recipe's fresh one."""
+    from epfv2_zoo.cli import main
+
+    recipe, data = str(REPO / "recipes" / "synthetic_tiny.yaml"), str(REPO / "tests" / "fixtures" / "smoke_data.yaml")
+    main(["fit", "--config", recipe, "--data", data, "--trainer.max_steps", "3", "--trainer.val_check_interval", "3",
+          "--trainer.limit_val_batches", "1", "--trainer.check_val_every_n_epoch", "null",
+          "--trainer.default_root_dir", str(tmp_path), "--trainer.logger", "false",
+          "--trainer.enable_progress_bar", "false"])
+    (ckpt,) = (tmp_path / "checkpoints").glob("*.ckpt")  # Lightning's default checkpoint callback
+    module = _benchmark("image_reliance")
+    fresh = module.main(["--config", recipe, "--data", data])
+    trained = module.main(["--ckpt", str(ckpt), "--config", recipe, "--data", data])
+    assert trained["real"]["mpjpe"] != fresh["real"]["mpjpe"]
+    assert trained["mean training pose (no input)"] == fresh["mean training pose (no input)"]
