@@ -2,8 +2,10 @@
 
 Public entry points (imported lazily, so ``import epfv2_zoo`` stays cheap and never imports Lightning):
 
-* :func:`list_models`, :func:`create_model`, :func:`get_config` — the architecture registry;
-* :func:`load` — an architecture with its weights and model card through the Hugging Face Hub;
+* :func:`list_models` (architectures; ``pretrained=True``: loadable weights), :func:`create_model`,
+  :func:`get_config` — the architecture registry;
+* :func:`load` — an architecture with its weights, rig and provenance through the Hugging Face Hub (or bundled
+  inside the package: ``load("epfv2-small-synth")`` works offline); :func:`list_weights` — every weight record;
 * :class:`EPFv2Config`, :class:`EPFv2` — the typed config and the network.
 """
 
@@ -15,7 +17,8 @@ from typing import Any
 __version__ = "0.1.0"
 
 _LAZY = {
-    "list_models": "epfv2_zoo.models.registry",
+    "list_models": "epfv2_zoo.api",
+    "list_weights": "epfv2_zoo.hub.records",
     "create_model": "epfv2_zoo.models.registry",
     "get_config": "epfv2_zoo.models.registry",
     "EPFv2Config": "epfv2_zoo.models.config",

@@ -59,7 +59,8 @@ def test_clip_export_matches_eager_with_dynamic_batch(tiny, tmp_path):
     assert out[0].shape == (3, exported.frames, 26, 3) and out[3].shape == (3, exported.frames, 26, 3, 3)
     assert np.abs(out[0][0] - out[0][1]).max() > 1e-3
     meta = {p.key: p.value for p in onnx.load(str(exported.path)).metadata_props}
-    assert meta["epfv2.mode"] == "clip" and json.loads(meta["epfv2.view_models"]) == ["pinhole", "pinhole"]
+    # exported without a rig: the model's own (the preset's Double Sphere side cameras)
+    assert meta["epfv2.mode"] == "clip" and json.loads(meta["epfv2.view_models"]) == ["double_sphere"] * 2
 
 
 def test_stream_export_feeds_state_back_past_the_window(tiny, tmp_path):

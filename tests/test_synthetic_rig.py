@@ -10,7 +10,7 @@ import torch
 
 from epfv2_zoo.data.synthetic import (EGOBODY3M_MOUNT, HEADSET_B_MOUNT, HeadsetMount, default_rig, generate_motion,
                                       get_mount, get_rig, head_from_headset, headset_b_rig, headset_pose)
-from epfv2_zoo.data.synthetic.rigs import _FRONT, camera_pose
+from epfv2_zoo.geometry.named_rigs import _FRONT, camera_pose
 from epfv2_zoo.geometry.rig import project_to_views
 from epfv2_zoo.geometry.transforms import apply_transform, check_rigid, invert_transform
 

@@ -3,8 +3,8 @@
 ``NAME_OR_PATH`` goes to :func:`epfv2_zoo.load` (a registered name with published weights, a Hub id or a local
 folder). ``--random-weights`` builds the registered architecture with random weights instead (for trying the
 export or timing it); then ``--views / --height / --width`` may change the input contract. With trained weights
-they must match the model's config. ``--rig FILE`` bakes that rig's camera-model layout into the graph (default:
-pinhole cameras). After writing the file the command compares onnxruntime with the eager model (random inputs and
+they must match the model's config. The graph carries the camera models of the model's own rig (``model.default_rig``:
+the weights' ``rig.json``, or the preset's rig with ``--random-weights``); ``--rig FILE`` bakes in another rig's. After writing the file the command compares onnxruntime with the eager model (random inputs and
 a synthetic sequence; in stream mode a sequence longer than the temporal window with the state fed back) and
 prints the max abs differences; the exit status is 1 when they exceed ``--tolerance``.
 """
@@ -56,8 +56,8 @@ def _load_model(args: argparse.Namespace):
     try:
         from epfv2_zoo.hub.load import load
     except ImportError:  # the Hub layer is not installed in this build
-        raise SystemExit(f"epfv2 export: cannot load weights for {args.name_or_path!r} (epfv2_zoo.hub is not "
-                         "available); pass --random-weights to export the architecture with random weights")
+        raise ValueError(f"cannot load weights for {args.name_or_path!r} (epfv2_zoo.hub is not available); pass "
+                         "--random-weights to export the architecture with random weights") from None
     return load(args.name_or_path)
 
 

@@ -6,6 +6,8 @@
   ``frameNNNN.json``, ``DIR/rig.json`` and ``DIR/splits.json``. Read it back with
   ``EgoBody3MDataset(EgoBody3MConfig(root=DIR, rig_file=DIR/rig.json, splits_file=DIR/splits.json, ...))``
   (any camera count: ``--rig headset-b`` gives cam0..cam2). Same seed, same files.
+* ``--format frames`` writes each sequence as a recording for ``epfv2 track``: ``DIR/<seq_id>/NNNN_cam{k}.jpg`` +
+  ``DIR/<seq_id>/poses.json``, with ``DIR/rig.json``.
 * ``epfv2 synth --preview out.png [--rig ...] [--split ...] [--image-size H W] [--seed S] [--frame K]`` draws
   the views of frame ``K`` (default: the middle of a ``--frames`` sequence) of sequence 0 of the split with
   the ground-truth 2D joints (visible ones), with :func:`epfv2_zoo.viz.draw_views`.
@@ -16,9 +18,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from epfv2_zoo.geometry.named_rigs import DEFAULT_IMAGE_SIZE
 
-FORMATS = ("egobody3m",)
-DEFAULT_IMAGE_SIZE = (96, 120)
+FORMATS = ("egobody3m", "frames")
 DEFAULT_FRAMES = 150
 
 
@@ -26,7 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     mode = parser.add_mutually_exclusive_group(required=True)
     mode.add_argument("--out", type=Path, help="dataset folder to write (created)")
     mode.add_argument("--preview", type=Path, help="write a PNG of the views of one frame with its 2D joints")
-    parser.add_argument("--format", choices=FORMATS, default="egobody3m", help="on-disk layout (default egobody3m)")
+    parser.add_argument("--format", choices=FORMATS, default="egobody3m",
+                        help="on-disk layout: egobody3m (default; the EgoBody3M loader reads it) or frames (a "
+                             "recording as `epfv2 track` reads it: <frame>_cam{k}.jpg + poses.json)")
     parser.add_argument("--sequences", type=int, default=1, help="number of sequences to write (default 1)")
     parser.add_argument("--rig", choices=("default", "headset-b"), default="default",
                         help="synthetic rig (default: the EgoBody3M-like 4-camera rig)")
@@ -89,18 +93,15 @@ def write_preview(path: Path, split: str, frames: int, frame: int | None, image_
 
 
 def run(args: argparse.Namespace) -> int:
-    from epfv2_zoo.data.synthetic.export import export_egobody3m
+    from epfv2_zoo.data.synthetic.export import export_synthetic
 
     image_size = (int(args.image_size[0]), int(args.image_size[1]))
-    try:
-        if args.preview is not None:
-            path = write_preview(args.preview, args.split, args.frames, args.frame, image_size, args.rig, args.seed)
-            print(path)
-            return 0
-        cfg = synthetic_config(args.split, args.sequences, args.frames, image_size, args.rig, args.seed)
-        result = export_egobody3m(cfg, args.split, args.out, progress=not args.quiet)
-    except ValueError as e:
-        raise SystemExit(f"epfv2 synth: {e}") from None
+    if args.preview is not None:
+        path = write_preview(args.preview, args.split, args.frames, args.frame, image_size, args.rig, args.seed)
+        print(path)
+        return 0
+    cfg = synthetic_config(args.split, args.sequences, args.frames, image_size, args.rig, args.seed)
+    result = export_synthetic(cfg, args.split, args.out, layout=args.format, progress=not args.quiet)
     print(f"wrote {len(result.sequence_ids)} sequence(s) of {cfg.sequence_length} frames to {result.root}: "
           f"{', '.join(result.sequence_ids)}")
     print(f"rig file {result.rig_file}, splits file {result.splits_file}")

@@ -16,9 +16,10 @@ from pathlib import Path
 
 import torch
 
-from epfv2_zoo.export.inputs import default_export_rig, random_clip
+from epfv2_zoo.export.inputs import random_clip
 from epfv2_zoo.export.wrappers import StreamExportWrapper, make_wrapper
 from epfv2_zoo.geometry.rig import Rig
+from epfv2_zoo.models.streaming import check_rig_fits
 from epfv2_zoo.models.epfv2 import EPFv2
 
 Tensor = torch.Tensor
@@ -87,7 +88,9 @@ def export_onnx(model: EPFv2, path: str | Path, mode: str = "clip", *, views: in
         views, height, width: the input contract; default (and must equal) the model config's.
         frames: clip length T (clip mode; default the temporal window, capped at ``max_frames``); fixed in the graph.
         opset: ONNX opset.
-        rig: the rig whose camera-model layout is baked in (default :func:`default_export_rig`, all pinhole).
+        rig: the rig whose camera-model layout is baked in (default: ``model.default_rig``, the cameras the model
+            was trained with, so the graph carries their camera models; :func:`default_export_rig` gives pinhole
+            cameras for a model without one).
 
     Raises:
         ValueError: bad mode, sizes that differ from the model's, or a rig that does not fit.
@@ -105,7 +108,13 @@ def export_onnx(model: EPFv2, path: str | Path, mode: str = "clip", *, views: in
         if not 1 <= t <= cfg.max_frames:
             raise ValueError(f"frames must be in [1, {cfg.max_frames}] (the model's max_frames), got {frames}")
     if rig is None:
-        rig = default_export_rig(v, h, w, cfg.backbone.in_chans)
+        rig = getattr(model, "default_rig", None)
+        if rig is None:
+            raise ValueError(f"model {cfg.name!r} has no default_rig: pass the rig whose camera models the graph "
+                             "should carry (rig=Rig.load(...), or `epfv2 export --rig FILE`)")
+        check_rig_fits(cfg, rig)
+    if rig.num_views != v:
+        raise ValueError(f"rig {rig.name!r} has {rig.num_views} cameras, the export takes {v} views")
     if rig.channels != cfg.backbone.in_chans:
         raise ValueError(f"rig has {rig.channels}-channel images; model {cfg.name!r} takes {cfg.backbone.in_chans}")
     dtypes = {p.dtype for p in model.parameters()}

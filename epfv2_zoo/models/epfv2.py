@@ -18,6 +18,7 @@ keypoints): nothing is detached except, softly, the uncertainty head's input (``
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import torch
@@ -33,6 +34,17 @@ from epfv2_zoo.models.heads import ProposalHead, RefineOutput, UncertaintyHead
 from epfv2_zoo.models.query import PoseQuery
 
 Tensor = torch.Tensor
+
+
+def check_image_range(images: Tensor) -> None:
+    """``ValueError`` unless every value of ``images`` is finite and in [0, 1] (the usual 0-255 mistake is named)."""
+    lo, hi = (float(v) for v in torch.aminmax(images.detach()))
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError("images contain non-finite values (NaN or inf)")
+    if lo < 0.0 or hi > 1.0:
+        hint = (" They look like 0-255 pixel values: divide by 255." if hi > 1.0 and lo >= 0.0 and hi <= 255.0
+                else " Scale them to [0, 1]; the model normalises internally.")
+        raise ValueError(f"images must be in [0, 1], got values in [{lo:.4g}, {hi:.4g}].{hint}")
 
 
 @dataclass
@@ -96,6 +108,11 @@ class EPFv2(nn.Module):
                                if cfg.decoder.projection_condition else None)
         #: Soft-detach factor of the uncertainty head's input: 1 = fully detached, 0 = attached (set by training).
         self.uncertainty_detach: float = 0.0
+        #: The camera rig (``epfv2_zoo.geometry.rig.Rig``) the model is meant for: the preset's rig from
+        #: ``create_model``, ``rig.json`` from ``load``. ``stream()`` and ONNX export default to it.
+        self.default_rig = None
+        #: Where the weights came from (``epfv2_zoo.models.provenance.Provenance``), set by create_model / load.
+        self.provenance = None
 
     # ----------------------------------------------------------------------------------------------------- parts
     @property
@@ -226,10 +243,16 @@ class EPFv2(nn.Module):
         return out, StreamState(caches=new_caches, previous_pose=prev, has_previous=has_prev,
                                 frames_seen=state.frames_seen + 1)
 
-    def stream(self, rig, batch_size: int = 1) -> "StreamingTracker":
-        """A frame-by-frame tracker for ``rig`` (a :class:`~epfv2_zoo.geometry.rig.Rig` or ``RigBatch``)."""
+    def stream(self, rig=None, batch_size: int = 1) -> "StreamingTracker":
+        """A frame-by-frame tracker for ``rig`` (a :class:`~epfv2_zoo.geometry.rig.Rig` or ``RigBatch``; default
+        :attr:`default_rig`)."""
         from epfv2_zoo.models.streaming import StreamingTracker
 
+        if rig is None:
+            rig = self.default_rig
+        if rig is None:
+            raise ValueError(f"model {self.cfg.name!r} has no default_rig: pass the rig of your headset, "
+                             "model.stream(Rig.load('rig.json'))")
         return StreamingTracker(self, rig, batch_size=batch_size)
 
     # ----------------------------------------------------------------------------------------------- validation
@@ -255,8 +278,11 @@ class EPFv2(nn.Module):
                              "resize the inputs (the data loaders update the calibration) or change config.image_size")
         if t > cfg.max_frames:
             raise ValueError(f"clip of {t} frames exceeds max_frames={cfg.max_frames}; split it or stream it")
-        if not torch.isfinite(images).all():
-            raise ValueError("images contain non-finite values")
+        if not images.is_floating_point():
+            raise ValueError(f"images must be floating point in [0, 1], got dtype {images.dtype} (8-bit images: "
+                             "images.float() / 255)")
+        if not torch.jit.is_tracing():  # a traced graph would bake the check's outcome in as a constant
+            check_image_range(images)
         if world_from_headset is not None:
             if world_from_headset.shape != (b, t, 4, 4):
                 raise ValueError(f"world_from_headset must be (B, T, 4, 4) = {(b, t, 4, 4)}, "

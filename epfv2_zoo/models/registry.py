@@ -3,6 +3,12 @@
 ``list_models()`` lists them; ``get_config(name, **overrides)`` returns the typed config; ``create_model`` builds the
 network with random (or backbone-pretrained) weights. Weights for a name come from :func:`epfv2_zoo.load`.
 
+Every preset declares its default rig (``register_model(name, rig=...)``): a named rig of
+:mod:`epfv2_zoo.geometry.named_rigs` at the preset's input size and channel count. ``create_model`` attaches it as
+``model.default_rig`` (with ``model.provenance``), as :func:`epfv2_zoo.load` attaches a weight's ``rig.json``, so
+``model.stream()`` and ONNX export work the same on either. A preset with fewer views than its rig keeps the cameras
+of :data:`VIEW_PREFERENCE` in rig order (``epfv2-tiny``'s 2 views are the side cameras ``cam0`` and ``cam3``).
+
 Overrides address nested fields with a double underscore: ``create_model("epfv2-r18", decoder__temporal=False,
 heads__refine="kpt", image_size=(128, 160))``. Unknown names raise ``ValueError``.
 """
@@ -18,16 +24,49 @@ from epfv2_zoo.models.backbones import BackboneConfig
 from epfv2_zoo.models.config import DecoderConfig, EPFv2Config, HeadConfig, QueryConfig, _coerce
 
 _REGISTRY: dict[str, Callable[[], EPFv2Config]] = {}
+#: Preset name -> ``Rig.name`` of its default rig (:func:`epfv2_zoo.geometry.named_rigs.rig_by_name`).
+_DEFAULT_RIGS: dict[str, str] = {}
+#: Which cameras a model with fewer views than its rig keeps, best first (the side cameras see most of the body).
+VIEW_PREFERENCE: dict[str, tuple[str, ...]] = {
+    "synthetic_egobody3m": ("cam0", "cam3", "cam1", "cam2"),
+    "synthetic_headset_b": ("left", "right", "centre"),
+}
+EGOBODY3M_LIKE_RIG = "synthetic_egobody3m"
 
 
-def register_model(name: str) -> Callable[[Callable[[], EPFv2Config]], Callable[[], EPFv2Config]]:
+def register_model(name: str, rig: str = EGOBODY3M_LIKE_RIG) -> Callable[[Callable[[], EPFv2Config]],
+                                                                          Callable[[], EPFv2Config]]:
     def deco(fn: Callable[[], EPFv2Config]) -> Callable[[], EPFv2Config]:
         if name in _REGISTRY:
             raise ValueError(f"model {name!r} registered twice")
         _REGISTRY[name] = fn
+        _DEFAULT_RIGS[name] = rig
         return fn
 
     return deco
+
+
+def default_rig_name(name: str) -> str:
+    """``Rig.name`` of the registered preset's default rig."""
+    if name not in _REGISTRY:
+        raise unknown_name_error(name, list_models())
+    return _DEFAULT_RIGS[name]
+
+
+def preset_rig(cfg: EPFv2Config, rig_name: str):
+    """The named rig ``rig_name`` at ``cfg``'s input size and channels, with ``cfg.num_views`` of its cameras
+    (:data:`VIEW_PREFERENCE`); None when the rig has fewer cameras than the model takes views."""
+    from dataclasses import replace
+
+    from epfv2_zoo.geometry.named_rigs import rig_by_name
+
+    rig = rig_by_name(rig_name, tuple(cfg.image_size), cfg.backbone.in_chans)
+    if cfg.num_views > rig.num_views:
+        return None
+    if cfg.num_views < rig.num_views:
+        keep = set(VIEW_PREFERENCE[rig_name][:cfg.num_views])
+        rig = replace(rig, cameras=tuple(c for c in rig.cameras if c.name in keep))
+    return rig
 
 
 def list_models() -> list[str]:
@@ -69,13 +108,25 @@ def apply_overrides(cfg: Any, overrides: dict[str, Any]) -> Any:
 
 
 def create_model(name: str, pretrained_backbone: bool = False, **overrides: Any):
-    """Build the architecture ``name``: random weights, or timm's pretrained backbone weights."""
+    """Build the architecture ``name``: random weights, or timm's pretrained backbone weights.
+
+    Returns:
+        The ``EPFv2`` (train mode, as built) with ``default_rig`` (the preset's rig at the config's input size,
+        module docstring; None when no camera set of that rig fits ``num_views``) and ``provenance``.
+    """
     from epfv2_zoo.models.build import build_epfv2
+    from epfv2_zoo.models.provenance import Provenance
 
     cfg = get_config(name, **overrides)
     if pretrained_backbone:
         cfg = dataclasses.replace(cfg, backbone=dataclasses.replace(cfg.backbone, pretrained=True))
-    return build_epfv2(cfg)
+    model = build_epfv2(cfg)
+    model.default_rig = preset_rig(cfg, _DEFAULT_RIGS[name])
+    weights = (f"backbone from timm's pretrained {cfg.backbone.name!r}, the rest random" if pretrained_backbone
+               else "random init")
+    model.provenance = Provenance(source="create_model", name=name, weights=weights,
+                                  notes=[f"overrides {overrides}"] if overrides else [])
+    return model
 
 
 # ------------------------------------------------------------------------------------------------ the presets
@@ -126,9 +177,12 @@ def _dinov3_l() -> EPFv2Config:
     return _egobody3m("epfv2-dinov3-l", "vit_large_patch16_dinov3")
 
 
-@register_model("epfv2-r18-sf")
+@register_model("epfv2-r18-sf", rig=EGOBODY3M_LIKE_RIG)
 def _r18_sf() -> EPFv2Config:
-    """Ego4View-Syn single-frame variant (supplementary): 16 joints, 4 RGB views, image query, 1 + 2 layers."""
+    """Ego4View-Syn single-frame variant (supplementary): 16 joints, 4 RGB views, image query, 1 + 2 layers.
+
+    Its default rig is the synthetic EgoBody3M-like rig in RGB at 256x256, a stand-in geometry: Ego4View-Syn's own
+    rig comes from the dataset's OCamCalib files (``epfv2_zoo.data.ego4view``) and is passed to ``stream(rig)``."""
     return EPFv2Config(
         name="epfv2-r18-sf",
         backbone=BackboneConfig(name="resnet18", in_chans=3, feature_level=-1, image_size=(256, 256)),
@@ -157,3 +211,14 @@ def _tiny() -> EPFv2Config:
         image_size=(64, 80),
         max_frames=64,
     )
+
+
+@register_model("epfv2-small")
+def _small() -> EPFv2Config:
+    """The zoo's CPU-sized working model: epfv2-tiny's decoder and heads (C = 32, 1 + 1 layers) on timm's test_resnet,
+    fed the 4 views of the EgoBody3M-like synthetic rig at 64x96, 8-frame window. The bundled weights
+    (``epfv2_zoo.load("epfv2-small-synth")``) are this architecture, trained in two stages (heatmap pre-training of the
+    backbone, then the decoder with the backbone frozen: recipes ``synthetic_heatmap`` and ``synthetic_small``)."""
+    return dataclasses.replace(_tiny(), name="epfv2-small", num_views=4, image_size=(64, 96), max_frames=512,
+                               backbone=dataclasses.replace(_tiny().backbone, image_size=(64, 96)),
+                               decoder=dataclasses.replace(_tiny().decoder, window=8))

@@ -14,12 +14,28 @@ from epfv2_zoo.geometry.rig import Rig, RigBatch
 Tensor = torch.Tensor
 
 
+def check_rig_fits(cfg, rig: Rig) -> None:
+    """``ValueError`` unless ``rig`` has the model's view count, channels and input size (every camera)."""
+    if rig.num_views != cfg.num_views:
+        raise ValueError(f"rig {rig.name!r} has {rig.num_views} cameras, model {cfg.name!r} takes {cfg.num_views} "
+                         "views (fine-tune for another camera count: epfv2_zoo.models.adapt)")
+    if rig.channels != cfg.backbone.in_chans:
+        raise ValueError(f"rig {rig.name!r} has {rig.channels}-channel images, model {cfg.name!r} takes "
+                         f"{cfg.backbone.in_chans}")
+    h, w = cfg.image_size
+    wrong = [f"{c.name} {c.width}x{c.height}" for c in rig.cameras if (c.height, c.width) != (h, w)]
+    if wrong:
+        raise ValueError(f"rig {rig.name!r} cameras {', '.join(wrong)} (WxH) differ from the model's input {w}x{h}: "
+                         f"resize the images and the rig (rig.resized({w}, {h}) keeps the calibration exact)")
+
+
 class StreamingTracker:
     """Stateful wrapper over :meth:`EPFv2.forward_step` for one rig and a fixed batch size."""
 
     def __init__(self, model, rig: Rig | RigBatch, batch_size: int = 1) -> None:
         self.model = model
         if isinstance(rig, Rig):
+            check_rig_fits(model.cfg, rig)
             rig = rig.to_batch(batch_size)
         if rig.headset_from_camera.shape[0] != batch_size:
             raise ValueError(f"rig batch has {rig.headset_from_camera.shape[0]} samples, tracker batch_size={batch_size}")
