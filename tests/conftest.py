@@ -1,4 +1,6 @@
-"""Shared test fixtures: deterministic seeds, and the real EgoBody3M sample from ../shared when present."""
+"""Shared test fixtures: deterministic seeds, the real EgoBody3M sample from ../shared when present, and the tiny
+model / checkpoint / facts-file builders the hub tests share (session fixtures returning functions, so module-scoped
+fixtures can use them too)."""
 
 from __future__ import annotations
 
@@ -7,6 +9,10 @@ from pathlib import Path
 
 import pytest
 import torch
+
+from epfv2_zoo.geometry.rig import EXAMPLE_RIG_PATH, Rig
+from epfv2_zoo.hub import records as R
+from epfv2_zoo.models.registry import create_model
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
@@ -34,3 +40,47 @@ def egobody3m_splits_file() -> Path:
     if not SPLITS_FILE.is_file():
         pytest.skip(f"EgoBody3M split lists not found at {SPLITS_FILE}")
     return SPLITS_FILE
+
+
+def _tiny_model_and_rig():
+    torch.manual_seed(0)
+    model = create_model("epfv2-tiny").eval()
+    return model, Rig.load(EXAMPLE_RIG_PATH).resized(80, 64)
+
+
+def _write_checkpoint(path: Path, model, rig, metrics=None, teacher=None, recipe="tiny") -> Path:
+    """A checkpoint in the training layer's format (student under 'model.', optional 'teacher.' keys)."""
+    state = {f"model.{k}": v for k, v in model.state_dict().items()}
+    if teacher is not None:
+        state.update({f"teacher.{k}": v for k, v in teacher.state_dict().items()})
+    torch.save({"state_dict": state, "epfv2": {"model_config": model.cfg.to_dict(), "rig": rig.to_dict(),
+                                              "metrics": metrics or {}, "recipe": recipe}}, path)
+    return path
+
+
+def _facts(name, repo_id, status="published", revision=None, files=None) -> dict:
+    """A facts-file mapping for an epfv2-tiny weight (the epfv2-r18 record's texts)."""
+    base = R.read_facts_file(R.MODEL_CARDS_DIR / "epfv2-r18.yaml")
+    data = {k: getattr(base, k) for k in R._FACT_KEYS}
+    data.update(name=name, architecture="epfv2-tiny", repo_id=repo_id, status=status, revision=revision,
+                files=files or {f: None for f in R.REPO_FILES}, datasets=[], rig="example_two_camera_headset",
+                reproduce=list(base.reproduce))
+    return data
+
+
+@pytest.fixture(scope="session")
+def tiny_model_and_rig():
+    """``() -> (epfv2-tiny in eval mode, seeded; the example rig at 80x64)``."""
+    return _tiny_model_and_rig
+
+
+@pytest.fixture(scope="session")
+def write_checkpoint():
+    """``(path, model, rig, metrics=None, teacher=None, recipe="tiny") -> path``: a training-format checkpoint."""
+    return _write_checkpoint
+
+
+@pytest.fixture(scope="session")
+def facts():
+    """``(name, repo_id, status="published", revision=None, files=None) -> dict``: a facts-file mapping."""
+    return _facts

@@ -9,6 +9,7 @@ from types import SimpleNamespace
 import pytest
 import torch
 
+from epfv2_zoo.recipes import RECIPES_DIR
 from epfv2_zoo.body import EGOBODY3M_SKELETON
 from epfv2_zoo.train.baseline import mean_pose_metrics, mean_training_pose
 
@@ -54,7 +55,7 @@ def test_mean_pose_metrics_equal_the_hand_computed_error():
 
 def test_mean_pose_command_on_a_recipe(capsys):
     module = _benchmark("mean_pose")
-    values = module.main(["--config", str(REPO / "recipes" / "synthetic_tiny.yaml"), "--data",
+    values = module.main(["--config", str(RECIPES_DIR / "synthetic_tiny.yaml"), "--data",
                           str(REPO / "tests" / "fixtures" / "smoke_data.yaml")])
     assert 0 < values["mpjpe"] < 200 and "mean-pose baseline on the test split (cm)" in capsys.readouterr().out
 
@@ -107,7 +108,7 @@ def test_image_probe_tells_an_image_blind_model_from_one_that_looks():
 
 def test_image_reliance_command_on_a_recipe(capsys):
     module = _benchmark("image_reliance")
-    rows = module.main(["--config", str(REPO / "recipes" / "synthetic_tiny.yaml"), "--data",
+    rows = module.main(["--config", str(RECIPES_DIR / "synthetic_tiny.yaml"), "--data",
                         str(REPO / "tests" / "fixtures" / "smoke_data.yaml")])
     assert set(rows) == {"real", "blank", "other_clip", "mean training pose (no input)"}
     out = capsys.readouterr().out
@@ -118,7 +119,7 @@ def test_image_reliance_scores_a_checkpoint(tmp_path):
     """--ckpt evaluates that checkpoint's network, not the recipe's fresh one."""
     from epfv2_zoo.cli import main
 
-    recipe, data = str(REPO / "recipes" / "synthetic_tiny.yaml"), str(REPO / "tests" / "fixtures" / "smoke_data.yaml")
+    recipe, data = str(RECIPES_DIR / "synthetic_tiny.yaml"), str(REPO / "tests" / "fixtures" / "smoke_data.yaml")
     main(["fit", "--config", recipe, "--data", data, "--trainer.max_steps", "3", "--trainer.val_check_interval", "3",
           "--trainer.limit_val_batches", "1", "--trainer.check_val_every_n_epoch", "null",
           "--trainer.default_root_dir", str(tmp_path), "--trainer.logger", "false",

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import yaml
 
+from epfv2_zoo.recipes import RECIPES_DIR
+
 REPO = Path(__file__).resolve().parents[1]
 SIZE = {"image_size": [64, 96], "backbone__image_size": [64, 96]}
 
@@ -36,7 +38,7 @@ def test_micro_finetune_benchmark(tmp_path):
                          tmp_path / "base", "test-base", training_data="random weights (test)").path
     out = tmp_path / "results.json"
     _benchmark().main(["--init-from", str(base), "--steps", "2", "--seeds", "0", "1", "--scratch-lr", "0.002",
-                       "--recipe", str(REPO / "recipes" / "synthetic_finetune_headset_b_small.yaml"),
+                       "--recipe", str(RECIPES_DIR / "synthetic_finetune_headset_b_small.yaml"),
                        "--root", str(tmp_path / "r"), "--out", str(out), "--set",
                        "--data", str(REPO / "tests" / "fixtures" / "smoke_data.yaml"),
                        "--data.init_args.train_split", "headset_b_train", "--data.init_args.val_split",
@@ -60,6 +62,6 @@ def test_micro_finetune_benchmark(tmp_path):
         assert ckpt["hyper_parameters"]["freeze_backbone"] == (kind == "ft")  # scratch always trains its backbone
         return ckpt["hyper_parameters"]["optim"]["lr"]
 
-    recipe_lr = yaml.safe_load((REPO / "recipes" / "synthetic_finetune_headset_b_small.yaml").read_text())[
+    recipe_lr = yaml.safe_load((RECIPES_DIR / "synthetic_finetune_headset_b_small.yaml").read_text())[
         "model"]["init_args"]["optim"]["lr"]
     assert lr("scratch", 1) == 0.002 and lr("ft", 1) == recipe_lr != 0.002  # --scratch-lr reaches only scratch runs

@@ -19,7 +19,7 @@ from epfv2_zoo.models.registry import create_model
 from epfv2_zoo.train.config import OptimConfig
 from epfv2_zoo.train.heatmap import HeatmapPretrain, heatmap_argmax, heatmap_pixel_map, render_heatmaps
 
-RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+from epfv2_zoo.recipes import RECIPES_DIR as RECIPES
 SYN = SyntheticConfig(image_size=(64, 80), clip_len=2, stride=2, sequence_length=8, train_sequences=1,
                       val_sequences=0, test_sequences=0)
 

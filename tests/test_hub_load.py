@@ -20,7 +20,6 @@ import yaml
 from huggingface_hub import constants, hf_hub_download, scan_cache_dir, try_to_load_from_cache
 from safetensors.torch import load_file, save_file
 
-from epfv2_zoo.geometry.rig import EXAMPLE_RIG_PATH, Rig
 from epfv2_zoo.hub import (
     HashMismatchError,
     HubUnreachableError,
@@ -42,34 +41,10 @@ REPO_ID = "local-test/epfv2-test-tiny"
 NAME = "epfv2-test-tiny"
 
 
-def tiny_model_and_rig():
-    torch.manual_seed(0)
-    model = create_model("epfv2-tiny").eval()
-    return model, Rig.load(EXAMPLE_RIG_PATH).resized(80, 64)
-
-
-def write_checkpoint(path: Path, model, rig, metrics=None, teacher=None, recipe="recipes/tiny.yaml") -> Path:
-    """A checkpoint in the training layer's format (student under 'model.', optional 'teacher.' keys)."""
-    state = {f"model.{k}": v for k, v in model.state_dict().items()}
-    if teacher is not None:
-        state.update({f"teacher.{k}": v for k, v in teacher.state_dict().items()})
-    torch.save({"state_dict": state, "epfv2": {"model_config": model.cfg.to_dict(), "rig": rig.to_dict(),
-                                              "metrics": metrics or {}, "recipe": recipe}}, path)
-    return path
-
-
 def fixed_input(rig):
     g = torch.Generator().manual_seed(1)
     images = torch.rand(1, 3, 2, 1, 64, 80, generator=g)
     return images, rig.to_batch(1), torch.eye(4).expand(1, 3, 4, 4).clone()
-
-
-def facts(name, repo_id, status="published", revision=None, files=None) -> dict:
-    base = R.read_facts_file(R.MODEL_CARDS_DIR / "epfv2-r18.yaml")
-    data = {k: getattr(base, k) for k in R._FACT_KEYS}
-    data.update(name=name, architecture="epfv2-tiny", repo_id=repo_id, status=status, revision=revision,
-                files=files or {f: None for f in R.REPO_FILES}, datasets=[], rig="example_two_camera_headset")
-    return data
 
 
 @pytest.fixture(autouse=True)
@@ -78,7 +53,7 @@ def _offline(monkeypatch):
 
 
 @pytest.fixture(scope="module")
-def hub(tmp_path_factory):
+def hub(tmp_path_factory, tiny_model_and_rig, write_checkpoint, facts):
     """The tiny model, its published folder, a temp HF cache holding it and a records file pinning it."""
     root = tmp_path_factory.mktemp("hub")
     model, rig = tiny_model_and_rig()
@@ -274,7 +249,7 @@ def test_bad_folders_and_configs(hub, tmp_path):
         load(folder)
 
 
-def test_checkpoint_errors(hub, tmp_path):
+def test_checkpoint_errors(hub, tmp_path, write_checkpoint):
     model, rig = hub["model"], hub["rig"]
     bad = tmp_path / "bad.ckpt"
     torch.save({"state_dict": {"model.x": torch.zeros(1)}}, bad)

@@ -22,7 +22,6 @@ import yaml
 
 from epfv2_zoo.hub import records as R
 from epfv2_zoo.hub.publish import publish_model
-from test_hub_load import facts, tiny_model_and_rig
 
 OLAH = shutil.which("olah-cli") or str(Path(sys.executable).with_name("olah-cli"))
 pytestmark = pytest.mark.skipif(not Path(OLAH).exists() or shutil.which("git") is None,
@@ -41,7 +40,7 @@ def _git(cwd: Path, *args: str) -> str:
 
 
 @pytest.fixture
-def mirror(tmp_path):
+def mirror(tmp_path, tiny_model_and_rig):
     """olah serving ``models/local-test/tiny`` (a git repo of the published folder); yields (endpoint, ...)."""
     model, rig = tiny_model_and_rig()
     repo = tmp_path / "mirrors" / "models" / "local-test" / "tiny"
@@ -78,7 +77,7 @@ def mirror(tmp_path):
         server.wait(timeout=10)
 
 
-def test_load_through_a_self_hosted_mirror(mirror):
+def test_load_through_a_self_hosted_mirror(mirror, facts):
     endpoint, commit, published, model, tmp_path = mirror
     pinned = {f: published.sha256[f] for f in R.REPO_FILES}
     (tmp_path / "records").mkdir()

@@ -9,10 +9,11 @@ from pathlib import Path
 import pytest
 import yaml
 
+from epfv2_zoo.recipes import RECIPES_DIR
 from epfv2_zoo.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
-RECIPES = sorted((REPO / "recipes").glob("*.yaml"))
+RECIPES = sorted(RECIPES_DIR.glob("*.yaml"))
 FIXTURES = REPO / "tests" / "fixtures"
 SIZE = {"image_size": [64, 96], "backbone__image_size": [64, 96]}
 
@@ -87,7 +88,7 @@ def heatmap_encoder(tmp_path_factory):
     """A heatmap pre-training checkpoint of epfv2-tiny at 64x96 from recipes/synthetic_heatmap.yaml (one step): the
     first stage of the two-stage synthetic_small recipe."""
     root = tmp_path_factory.mktemp("heatmap")
-    main(["fit", "--config", str(REPO / "recipes" / "synthetic_heatmap.yaml"), "--trainer.fast_dev_run", "true",
+    main(["fit", "--config", str(RECIPES_DIR / "synthetic_heatmap.yaml"), "--trainer.fast_dev_run", "true",
           "--trainer.default_root_dir", str(root), f"--trainer.callbacks.dirpath={root / 'checkpoints'}",
           "--trainer.logger", "false", "--trainer.enable_progress_bar", "false", "--model.init_args.head_channels", "16",
           "--data.init_args.config.sequence_length", "2", "--data.init_args.config.train_sequences", "1",
@@ -98,7 +99,7 @@ def heatmap_encoder(tmp_path_factory):
 
 def _run(name: str, spec, published, tmp_path, request=None):
     fixture, extra_overrides, extra = spec
-    path = REPO / "recipes" / f"{name}.yaml"
+    path = RECIPES_DIR / f"{name}.yaml"
     recipe = yaml.safe_load(path.read_text())
     overrides = {**(recipe["model"]["init_args"].get("overrides") or {}), **extra_overrides}
     args = ["fit", "--config", str(path), "--data", str(FIXTURES / f"{fixture}.yaml"),

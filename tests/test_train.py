@@ -10,11 +10,12 @@ from pathlib import Path
 import pytest
 import torch
 
+from epfv2_zoo.recipes import RECIPES_DIR
 from epfv2_zoo.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE_DATA = str(REPO / "tests" / "fixtures" / "smoke_data.yaml")
-TINY = str(REPO / "recipes" / "synthetic_tiny.yaml")
+TINY = str(RECIPES_DIR / "synthetic_tiny.yaml")
 
 
 def fit(tmp_path: Path, *extra: str, config: str = TINY) -> None:

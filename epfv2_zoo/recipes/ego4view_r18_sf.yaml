@@ -24,7 +24,7 @@ model:
   init_args:
     arch: epfv2-r18-sf             # image query, temporal off, 1 + 2 layers, kpt head, 16 joints, RGB
     overrides: {}
-    recipe: recipes/ego4view_r18_sf.yaml
+    recipe: ego4view_r18_sf
     metric_units: mm               # Ego4View reports MPJPE / PA-MPJPE in mm
     loss:
       lambda_pos: 1.0

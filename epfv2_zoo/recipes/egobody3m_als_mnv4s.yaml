@@ -27,7 +27,7 @@ model:
     lambda_1: 0.5                  # the paper's weights
     lambda_2: 0.1
     arch: epfv2-mnv4s
-    recipe: recipes/egobody3m_als_mnv4s.yaml
+    recipe: egobody3m_als_mnv4s
     metric_units: cm
     optim:
       lr: 0.001

@@ -26,7 +26,7 @@ model:
     arch: epfv2-dinov3-l           # ViT-L/16 DINOv3 (pretrained below), C = 128, 1 + 1 decoder layers, window 16
     overrides: {"backbone__pretrained": true}   # start from timm's DINOv3 weights (downloaded once)
     encoder_from: null             # a heatmap pre-training checkpoint (recipes/heatmap_pretrain_r18.yaml)
-    recipe: recipes/egobody3m_dinov3_l_teacher.yaml
+    recipe: egobody3m_dinov3_l_teacher
     metric_units: cm
     loss:
       lambda_pos: 1.0              # Eq. 12

@@ -26,7 +26,7 @@ model:
     arch: epfv2-r50                # ResNet-50, C = 128, 1 + 1 decoder layers, window 16
     overrides: {}                  # e.g. {"heads__refine": "kpt"} for the Table 2 ablations
     encoder_from: null             # a heatmap pre-training checkpoint (recipes/heatmap_pretrain_r18.yaml)
-    recipe: recipes/egobody3m_r50.yaml
+    recipe: egobody3m_r50
     metric_units: cm
     loss:
       lambda_pos: 1.0              # Eq. 12

@@ -25,7 +25,7 @@ model:
     freeze_backbone: false         # true: train only the decoder and heads (little data)
     overrides:
       num_views: 4                 # your headset's camera count (embeddings and view fusion are adapted)
-    recipe: recipes/finetune_new_headset.yaml
+    recipe: finetune_new_headset
     schedule:                      # the starting model finished Eq. 12's schedules (w_d = 0, uncertainty attached):
       w_d_start: 0.0               # continue there; restarting them (w_d 1 -> 0, detached -> attached) scored worse
       w_d_end: 0.0                 # on headset-B's validation split (README, "Fine-tune on your own headset")

@@ -36,7 +36,7 @@ model:
     overrides:
       image_size: [96, 128]
       backbone__image_size: [96, 128]
-    recipe: recipes/synthetic_als_r18.yaml
+    recipe: synthetic_als_r18
     metric_units: cm
     optim:
       lr: 0.001

@@ -35,7 +35,7 @@ model:
       image_size: [64, 96]
       backbone__image_size: [64, 96]
       decoder__window: 8           # as in synthetic_small
-    recipe: recipes/synthetic_finetune_headset_b_small.yaml
+    recipe: synthetic_finetune_headset_b_small
     metric_units: cm
     schedule:                      # the starting model finished Eq. 12's schedules (w_d = 0, uncertainty attached):
       w_d_start: 0.0               # continue there; restarting them (w_d 1 -> 0, detached -> attached) scored worse

@@ -25,10 +25,8 @@ trainer:
 model:
   class_path: epfv2_zoo.train.heatmap.HeatmapPretrain
   init_args:
-    arch: epfv2-tiny               # registered architecture whose backbone is pre-trained (epfv2 info --list)
-    overrides:                     # config switches, "section__field": value
-      image_size: [64, 96]         # must equal the data's image_size (and synthetic_small's)
-      backbone__image_size: [64, 96]
+    arch: epfv2-small              # registered architecture whose backbone is pre-trained (epfv2 info --list);
+                                   # its image_size (64x96) equals the data's
     heatmap_size: [16, 24]         # (h, w) of every joint heatmap: a quarter of the input, as EPFv1
     sigma: 1.0                     # target Gaussian std, heatmap pixels
     loss_weight: 10.0              # MSE x 10 (EPFv1)

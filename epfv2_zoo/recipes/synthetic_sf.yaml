@@ -24,7 +24,7 @@ model:
       backbone__in_chans: 1        # monochrome synthetic cameras
       image_size: [96, 128]
       backbone__image_size: [96, 128]
-    recipe: recipes/synthetic_sf.yaml
+    recipe: synthetic_sf
     metric_units: mm
     optim:
       lr: 0.001

@@ -33,15 +33,11 @@ trainer:
 model:
   class_path: epfv2_zoo.train.supervised.EPFv2Supervised
   init_args:
-    arch: epfv2-tiny               # registered architecture (epfv2 info --list)
+    arch: epfv2-small              # registered architecture (epfv2 info --list): epfv2-tiny's decoder, 4 views of 64x96
     encoder_from: runs/synthetic_heatmap/checkpoints/last.ckpt   # the heatmap-pre-trained backbone (strict load)
     freeze_backbone: true          # keep it (and its BatchNorm statistics) fixed: trained jointly, it is unlearnt
-    overrides:                     # config switches, "section__field": value
-      num_views: 4                 # the rig's 4 cameras (the preset has 2)
-      image_size: [64, 96]         # model input (H, W); multiples of the backbone stride (16)
-      backbone__image_size: [64, 96]
-      decoder__window: 8           # temporal attention window = the clip length
-    recipe: recipes/synthetic_small.yaml
+    overrides: {}                  # config switches, "section__field": value (epfv2-small as registered)
+    recipe: synthetic_small
     metric_units: cm               # EgoBody3M reports centimetres
     loss:
       lambda_pos: 1.0              # Eq. 12 position weight

@@ -30,7 +30,7 @@ model:
     overrides:                     # config switches, "section__field": value
       image_size: [96, 128]        # model input (H, W); multiples of the backbone stride (32)
       backbone__image_size: [96, 128]
-    recipe: recipes/synthetic_teacher_r50.yaml
+    recipe: synthetic_teacher_r50
     metric_units: cm               # EgoBody3M reports centimetres
     loss:
       lambda_pos: 1.0              # Eq. 12 position weight

@@ -1,14 +1,16 @@
 """``epfv2 fit | validate | test | predict`` through LightningCLI.
 
-Recipes in ``recipes/`` are LightningCLI configs (``class_path`` / ``init_args``); several ``--config`` files compose,
+Recipes (``epfv2_zoo/recipes/``, package data) are LightningCLI configs (``class_path`` / ``init_args``); ``--config``
+takes a file or a packaged recipe's name (:func:`epfv2_zoo.recipes.resolve_recipe`), several ``--config`` compose,
 ``--print_config`` works and any key can be overridden on the command line, e.g.
-``epfv2 fit --config recipes/synthetic_r18.yaml --model.init_args.overrides '{"decoder__temporal": false}'``.
+``epfv2 fit --config synthetic_r18 --model.init_args.overrides '{"decoder__temporal": false}'``.
 Checkpoints are written atomically (temporary file + rename), so a run killed mid-write never leaves a truncated
 ``last.ckpt``; resume with ``--ckpt_path last``.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -33,6 +35,33 @@ class EPFv2CLI(LightningCLI):
     def add_arguments_to_parser(self, parser) -> None:
         parser.set_defaults({"trainer.plugins": [{"class_path": "epfv2_zoo.train.cli.AtomicCheckpointIO"}]})
 
+    def instantiate_classes(self) -> None:
+        super().instantiate_classes()
+        # The effective config of the run travels in every checkpoint (``checkpoint["epfv2"]["run_config"]``), so
+        # ``epfv2 publish`` can upload it beside the weights as the model card's provenance.
+        config = self.config[self.subcommand] if self.subcommand else self.config
+        parser = self._parser(self.subcommand) if self.subcommand else self.parser
+        self.model.run_config = parser.dump(config, skip_none=False)
+
+
+def resolve_config_args(argv: Sequence[str]) -> list[str]:
+    """``argv`` with every ``--config X`` / ``--config=X`` / ``-c X`` resolved to a file (recipe names allowed)."""
+    from epfv2_zoo.recipes import resolve_recipe
+
+    out, args = [], list(argv)
+    i = 0
+    while i < len(args):
+        a = args[i]
+        if a in ("--config", "-c") and i + 1 < len(args):
+            out += [a, resolve_recipe(args[i + 1])]
+            i += 2
+            continue
+        if a.startswith("--config="):
+            a = "--config=" + resolve_recipe(a[len("--config="):])
+        out.append(a)
+        i += 1
+    return out
+
 
 def lightning_cli(argv: Sequence[str], run: bool = True) -> EPFv2CLI:
     """Run ``fit | validate | test | predict`` from ``argv`` and return the CLI (its ``trainer``, ``model``, ...).
@@ -40,15 +69,22 @@ def lightning_cli(argv: Sequence[str], run: bool = True) -> EPFv2CLI:
     ``run=False`` takes the arguments without a subcommand (``--config recipe.yaml ...``) and only builds the model,
     the DataModule and the trainer, for tools that evaluate a recipe's parts themselves (``benchmarks/``).
     """
+    with warnings.catch_warnings():  # epfv2 passes its own argv on purpose (recipe names resolved to files)
+        warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
+        return _build_cli(argv, run)
+
+
+def _build_cli(argv: Sequence[str], run: bool) -> EPFv2CLI:
     return EPFv2CLI(
         model_class=L.LightningModule,
         datamodule_class=L.LightningDataModule,
         subclass_mode_model=True,
         subclass_mode_data=True,
-        args=list(argv),
+        args=resolve_config_args(argv),
         run=run,
         seed_everything_default=0,
         save_config_kwargs={"overwrite": True},
+        parser_kwargs={"exit_on_error": False},  # epfv2's main() reports a bad argument as one line
         auto_configure_optimizers=False,
     )
 
