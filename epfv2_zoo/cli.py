@@ -4,6 +4,11 @@
 every other subcommand is a zoo command: a module ``epfv2_zoo.commands.<name>`` exposing
 ``add_arguments(parser)`` and ``run(args) -> int``, with its one-line help in :data:`ZOO_COMMANDS`. Only the command
 being run is imported, so ``epfv2 info`` never pays for Lightning and ``epfv2 --help`` imports no command at all.
+
+Errors a user can cause (bad arguments, missing files, unknown names, a rig that does not fit: ``ValueError``,
+``OSError``, the hub's ``HubError``, argparse / jsonargparse errors) end as ONE line on stderr, ``epfv2 CMD: error:
+...``, and exit status 2. ``--debug`` (anywhere on the command line) or ``EPFV2_DEBUG=1`` shows the traceback
+instead. Anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import sys
 from collections.abc import Sequence
 
@@ -19,8 +25,11 @@ LIGHTNING_COMMANDS = ("fit", "validate", "test", "predict")
 
 #: Zoo subcommands in the order ``--help`` lists them, with their one-line help.
 ZOO_COMMANDS: dict[str, str] = {
-    "demo": "Run the end-to-end demo on the synthetic rig: fetch (or train and publish) a model, stream a sequence, "
-            "report.",
+    "demo": "Run the bundled model on a held-out synthetic sequence: metrics beside the mean pose and the blank-image "
+            "probe, PNG, GIF and report (--train: train a model first).",
+    "track": "Run a model on your own recording (frames + rig + headset poses): a predictions file (.npz / .json) and, "
+             "with --viz, overlays and a 3D plot.",
+    "evaluate": "Score weights on the synthetic test split beside the blank-image probe and the mean-pose baseline.",
     "info": "Print a model's parameters per part and FLOPs per frame (torch FLOP counter) beside the paper's figures.",
     "calibrate": "Fit a camera rig (intrinsics + headset_from_camera per camera) to a dataset's 3D-2D joint pairs.",
     "synth": "Render synthetic sequences to disk in the EgoBody3M layout (images + JSON + rig + splits), or a preview "
@@ -50,9 +59,41 @@ def _lightning_available() -> bool:
     return _module_exists("epfv2_zoo.train.cli")
 
 
+class UsageError(Exception):
+    """A bad command line (what argparse reports), carried to :func:`main` as one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error becomes :class:`UsageError` (one line in :func:`main`), not usage + exit."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise UsageError(message)
+
+
+def _usage_errors() -> tuple[type[BaseException], ...]:
+    """Errors that mean a bad command line: argparse's (as :class:`UsageError`) and jsonargparse's (LightningCLI)."""
+    try:
+        from jsonargparse import ArgumentError
+    except ImportError:  # pragma: no cover - a build without the training layer
+        return (UsageError,)
+    return (UsageError, ArgumentError)
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """Errors a user can cause (module docstring)."""
+    errors: list[type[BaseException]] = [*_usage_errors(), ValueError, OSError]
+    try:
+        from epfv2_zoo.hub.errors import HubError
+
+        errors.append(HubError)
+    except ImportError:  # pragma: no cover - a build without the hub layer
+        pass
+    return tuple(errors)
+
+
 def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
     """The ``epfv2`` parser; only the ``selected`` zoo command's module is imported and given its arguments."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="epfv2",
         description="EgoPoseFormer v2 model zoo: egocentric 3D body tracking from headset cameras.",
     )
@@ -72,7 +113,27 @@ def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``epfv2 ARGV``; the exit status (2 for a user error: module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv or os.environ.get("EPFV2_DEBUG", "") not in ("", "0")
+    argv = [a for a in argv if a != "--debug"]
+    command = argv[0] if argv and not argv[0].startswith("-") else None
+    try:
+        return _dispatch(argv)
+    except KeyboardInterrupt:
+        print(f"epfv2 {command or ''}: interrupted".replace("  ", " "), file=sys.stderr)
+        return 130
+    except _user_errors() as err:
+        if debug:
+            raise
+        message = " ".join(str(err).split()) or type(err).__name__
+        prog = f"epfv2 {command}" if command in (*LIGHTNING_COMMANDS, *ZOO_COMMANDS) else "epfv2"
+        hint = f"see `{prog} --help`" if isinstance(err, _usage_errors()) else "--debug shows the traceback"
+        print(f"{prog}: error: {message} ({hint})", file=sys.stderr)
+        return 2
+
+
+def _dispatch(argv: list[str]) -> int:
     if argv and argv[0] in LIGHTNING_COMMANDS and _lightning_available():
         from epfv2_zoo.train.cli import run_lightning_cli
 

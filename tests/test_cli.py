@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from epfv2_zoo.cli import ZOO_COMMANDS, build_parser, main
+from epfv2_zoo.cli import UsageError, ZOO_COMMANDS, build_parser, main
 
 
 def test_help_imports_no_command_module():
@@ -27,5 +27,5 @@ def test_the_selected_command_gets_its_arguments(capsys):
     assert "--no-flops" in capsys.readouterr().out  # info's own arguments
     args = build_parser("bench").parse_args(["bench", "latency"])
     assert callable(args._run)
-    with pytest.raises(SystemExit):  # an unselected command has no arguments of its own
+    with pytest.raises(UsageError):  # an unselected command has no arguments of its own
         build_parser("info").parse_args(["bench", "latency"])

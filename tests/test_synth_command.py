@@ -122,7 +122,7 @@ def test_a_three_camera_headset_in_the_egobody3m_layout_round_trips(tmp_path: Pa
                                          image_size=(H, W)))
 
 
-def test_same_seed_same_files(tmp_path: Path):
+def test_same_seed_same_files(tmp_path: Path, capsys):
     args = ("--sequences", "1", "--frames", "2", "--image-size", "24", "32")
     assert _synth(tmp_path / "a", *args) == 0 and _synth(tmp_path / "b", *args) == 0
     assert _synth(tmp_path / "c", *args, "--seed", "1") == 0
@@ -136,10 +136,10 @@ def test_same_seed_same_files(tmp_path: Path):
     assert _synth(tmp_path / "a", *args, "--split", "val") == 0
     splits = json.loads((tmp_path / "a" / "splits.json").read_text())
     assert splits["validation"] == [egobody3m_sequence_id("val", 0, 0)] and len(splits["train"]) == 1
-    with pytest.raises(SystemExit, match="another rig"):
-        _synth(tmp_path / "a", "--sequences", "1", "--frames", "2", "--image-size", "24", "40")
-    with pytest.raises(SystemExit, match="unlabeled"):
-        _synth(tmp_path / "d", *args, "--split", "unlabeled")
+    assert _synth(tmp_path / "a", "--sequences", "1", "--frames", "2", "--image-size", "24", "40") == 2
+    assert "another rig" in capsys.readouterr().err
+    assert _synth(tmp_path / "d", *args, "--split", "unlabeled") == 2
+    assert "unlabeled" in capsys.readouterr().err
 
 
 def test_update_splits_file_rejects_an_id_in_two_lists(tmp_path: Path):
@@ -152,11 +152,11 @@ def test_update_splits_file_rejects_an_id_in_two_lists(tmp_path: Path):
         update_splits_file(path, "val", ["4"])
 
 
-def test_preview_png(tmp_path: Path):
+def test_preview_png(tmp_path: Path, capsys):
     path = tmp_path / "preview.png"
     assert main(["synth", "--preview", str(path), "--image-size", "48", "64", "--frames", "4"]) == 0
     assert path.is_file() and path.stat().st_size > 1000
     with Image.open(path) as img:
         assert img.format == "PNG" and img.size[0] > img.size[1]
-    with pytest.raises(SystemExit, match="out of range"):
-        main(["synth", "--preview", str(path), "--frames", "4", "--frame", "4"])
+    assert main(["synth", "--preview", str(path), "--frames", "4", "--frame", "4"]) == 2
+    assert "out of range" in capsys.readouterr().err

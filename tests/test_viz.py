@@ -290,8 +290,8 @@ def test_cli_viz_writes_pngs_and_gif(clip, tmp_path, capsys):
     assert str(out / "sequence.gif") in capsys.readouterr().out
     assert main(["viz", "--predictions", str(pred), "--out", str(tmp_path / "one"), "--frame", "2", "--dpi", "40"]) == 0
     assert [p.name for p in (tmp_path / "one").iterdir()] == ["summary.png"]
-    with pytest.raises(SystemExit):
-        main(["viz", "--predictions", str(tmp_path / "missing.npz"), "--out", str(out)])
+    assert main(["viz", "--predictions", str(tmp_path / "missing.npz"), "--out", str(out)]) == 2
+    assert "no prediction file" in capsys.readouterr().err
 
 
 def test_figure_to_array_shape():

@@ -49,14 +49,15 @@ def test_viz_model_writes_the_prediction_mode_outputs(published: Path, tmp_path:
     assert preds.pred_2d.shape == (FRAMES, 4, 26, 2) and preds.gt_2d_valid.any()
 
 
-def test_viz_model_single_frame_and_errors(published: Path, tmp_path: Path):
+def test_viz_model_single_frame_and_errors(published: Path, tmp_path: Path, capsys):
     assert main(["viz", "--model", str(published), "--frames", "2", "--frame", "1", "--out", str(tmp_path / "one"),
                  "--dpi", "30"]) == 0
     assert sorted(p.name for p in (tmp_path / "one").iterdir()) == ["predictions.npz", "summary.png"]
-    with pytest.raises(SystemExit, match="labelled synthetic split"):
-        main(["viz", "--model", str(published), "--split", "unlabeled", "--out", str(tmp_path / "x")])
-    with pytest.raises(SystemExit):  # --predictions and --model are exclusive
-        main(["viz", "--model", str(published), "--predictions", "p.npz", "--out", str(tmp_path / "x")])
+    assert main(["viz", "--model", str(published), "--split", "unlabeled", "--out", str(tmp_path / "x")]) == 2
+    assert "labelled synthetic split" in capsys.readouterr().err
+    # --predictions and --model are exclusive
+    assert main(["viz", "--model", str(published), "--predictions", "p.npz", "--out", str(tmp_path / "x")]) == 2
+    assert "not allowed with argument" in capsys.readouterr().err
 
 
 def test_synthetic_sequence_refuses_a_rig_of_another_size(published: Path):

@@ -49,11 +49,7 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(line, file=sys.stderr, flush=True)
 
-    try:
-        frames = [f for d in args.seq_dirs for f in read_sequence(d)]
-    except ValueError as e:
-        print(f"epfv2 calibrate: {e}", file=sys.stderr)
-        return 2
+    frames = [f for d in args.seq_dirs for f in read_sequence(d)]
     progress(f"read {len(frames)} frames from {len(args.seq_dirs)} sequence(s)")
     config = FitConfig(num_starts=args.starts)
     specs, rows = [], []
@@ -65,8 +61,7 @@ def run(args: argparse.Namespace) -> int:
             fit = fit_camera(points, pixels, width, height, model=args.model, depths=depths, config=config,
                              progress=lambda line, c=cam_name: progress(f"{c}: {line}"))
         except ValueError as e:
-            print(f"epfv2 calibrate: {cam_name}: {e}", file=sys.stderr)
-            return 1
+            raise ValueError(f"{cam_name}: {e}") from None
         r = fit.report
         specs.append(fit.to_camera_spec(cam_name))
         rows.append((cam_name, r.num_points, r.median_px, r.p90_px, r.num_inliers))

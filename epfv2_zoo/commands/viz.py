@@ -112,21 +112,18 @@ def run(args: argparse.Namespace) -> int:
     from epfv2_zoo.viz.io import load_predictions, save_predictions
 
     if args.stride < 1:
-        raise SystemExit(f"epfv2 viz: --stride must be >= 1, got {args.stride}")
+        raise ValueError(f"--stride must be >= 1, got {args.stride}")
     if args.model is not None:
-        try:
-            preds = model_predictions(args.model, args.split, args.frames, args.seed)
-        except ValueError as e:
-            raise SystemExit(f"epfv2 viz: {e}") from None
+        preds = model_predictions(args.model, args.split, args.frames, args.seed)
         args.out.mkdir(parents=True, exist_ok=True)
         print(save_predictions(args.out / "predictions.npz", preds))
     else:
         if not args.predictions.is_file():
-            raise SystemExit(f"epfv2 viz: no prediction file {args.predictions}")
+            raise FileNotFoundError(f"no prediction file {args.predictions}")
         preds = load_predictions(args.predictions)
     if args.frame is not None:
         if not 0 <= args.frame < preds.num_frames:
-            raise SystemExit(f"epfv2 viz: --frame {args.frame} out of range [0, {preds.num_frames})")
+            raise ValueError(f"--frame {args.frame} out of range [0, {preds.num_frames})")
         frames, single = [args.frame], True
     else:
         frames, single = list(range(0, preds.num_frames, args.stride))[: args.max_frames], False
