@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 from huggingface_hub import ModelCard
 
@@ -11,29 +13,52 @@ from epfv2_zoo.hub.records import get_record
 from epfv2_zoo.hub.repo_config import LicenseInfo, MetricsInfo, RepoConfig, TrainingInfo
 from epfv2_zoo.models.registry import get_config
 
-METRICS = {"mpjpe": 4.0234, "mpjve": 0.4171, "mpjpe/wrist": 6.66}
+METRICS = {"mpjpe": 4.0234, "mpjve": 0.4171, "mpjpe_wrists": 6.66}
+BASELINES = {"mean training pose": {"mpjpe": 18.34, "mpjve": 1.37}}
+DATASET_ID = "example-org/egobody3m"  # a Hub dataset id, as a record on real data would name it
 
 
-def _repo(name="epfv2-r18", metrics=None, lic=None, teacher=None) -> RepoConfig:
+def _repo(name="epfv2-r18", metrics=None, lic=None, teacher=None, pretrained=False, baselines=None) -> RepoConfig:
     rec = get_record(name)
-    return RepoConfig(name=name, architecture=rec.architecture, model=get_config(rec.architecture),
+    model = get_config(rec.architecture, backbone__pretrained=pretrained)
+    return RepoConfig(name=name, architecture=rec.architecture, model=model,
                       training=TrainingInfo(data=rec.training_data, rig=rec.rig, teacher=teacher or rec.teacher),
-                      metrics=MetricsInfo(values=metrics or {}, dataset="synthetic val" if metrics else None,
-                                          command="epfv2 test --config recipes/r18.yaml" if metrics else None),
+                      metrics=MetricsInfo(values=metrics or {}, dataset="the test split" if metrics else None,
+                                          command="epfv2 evaluate x.ckpt" if metrics else None,
+                                          baselines=baselines or {}, split="test" if metrics else None),
                       license=lic or LicenseInfo(rec.license, rec.license_name, rec.license_link))
 
 
-def test_card_reports_the_metrics_it_was_given_and_parses_back():
-    repo = _repo(metrics=METRICS)
+def _on_hub_dataset(name="epfv2-r18"):
+    return dataclasses.replace(get_record(name), datasets=(DATASET_ID,))
+
+
+def test_card_of_a_random_init_run_claims_no_base_model():
+    repo = _repo(metrics=METRICS, baselines=BASELINES)
     text = C.render_card(repo, get_record("epfv2-r18"), num_parameters=12_200_000)
-    assert "| mpjpe | 4.023 |" in text and "| mpjpe/wrist | 6.66 |" in text
-    assert "epfv2 test --config recipes/r18.yaml" in text and "Not yet measured" not in text
-    data = C.check_card(text, repo)
+    data = C.check_card(text, repo, get_record("epfv2-r18"))
+    assert data.base_model is None and "base_model" not in text.split("---")[1]
+    assert "trained from random initialisation (no pretrained weights)" in text
+    # metrics on data without a Hub dataset id stay in the body: no model-index with a made-up dataset
+    assert data.eval_results is None and "model-index" not in text
+    assert "| mpjpe | cm | 4.02 | 18.34 |" in text and "| mpjve | cm/frame | 0.42 | 1.37 |" in text
+    assert "| mpjpe_wrists | cm | 6.66 | - |" in text and "*mean training pose*: the mean pose" in text
+    assert "epfv2 evaluate x.ckpt" in text and "Not yet measured" not in text
+    assert data.library_name == "epfv2_zoo" and "12.20 M" in text
+
+
+def test_card_of_a_pretrained_backbone_run_on_a_hub_dataset():
+    repo = _repo(metrics=METRICS, pretrained=True, baselines=BASELINES)
+    record = _on_hub_dataset()
+    text = C.render_card(repo, record, num_parameters=5)
+    data = C.check_card(text, repo, record)
+    assert data.base_model == "timm/resnet18.tv_in1k" and "initialised from [`timm/resnet18.tv_in1k`]" in text
     parsed = ModelCard(text).data
-    assert {r.metric_type: r.metric_value for r in parsed.eval_results} == METRICS
-    assert {r.dataset_name for r in parsed.eval_results} == {"synthetic val"}
-    assert data.base_model == "timm/resnet18.tv_in1k" and data.library_name == "epfv2_zoo"
-    assert data.license == "apache-2.0" and "epfv2_zoo" in data.tags and "12.20 M" in text
+    assert {r.metric_type: r.metric_value for r in parsed.eval_results} == METRICS  # never a baseline or constant
+    assert {r.dataset_type for r in parsed.eval_results} == {DATASET_ID}
+    assert {r.dataset_split for r in parsed.eval_results} == {"test"}
+    assert {r.metric_name for r in parsed.eval_results} == {"mpjpe (cm)", "mpjve (cm/frame)", "mpjpe_wrists (cm)"}
+    assert data.datasets == [DATASET_ID] and data.license == "apache-2.0" and "epfv2_zoo" in data.tags
 
 
 @pytest.mark.parametrize("name", ["epfv2-r18", "epfv2-r18-sf", "epfv2-dinov3-b", "epfv2-mnv4s-als"])
@@ -58,16 +83,19 @@ def test_card_from_config_alone():
     repo = _repo(metrics=METRICS)
     text = C.render_card(RepoConfig.from_dict(repo.to_dict()), num_parameters=5)  # no facts file
     C.check_card(text, repo)
-    assert repo.training.data in text and "| mpjve | 0.4171 |" in text
+    assert repo.training.data in text and "| mpjve | cm/frame | 0.42 |" in text
 
 
 def test_check_card_catches_tampering():
     repo = _repo(metrics=METRICS)
-    text = C.render_card(repo, get_record("epfv2-r18"), num_parameters=5)
+    record = _on_hub_dataset()
+    text = C.render_card(repo, record, num_parameters=5)
     with pytest.raises(RepoFormatError, match="model-index metrics"):
-        C.check_card(text.replace("value: 4.0234", "value: 3.0"), repo)
+        C.check_card(text.replace("value: 4.0234", "value: 3.0"), repo, record)
+    with pytest.raises(RepoFormatError, match="metrics table lacks mpjpe"):
+        C.check_card(text.replace("| mpjpe | cm | 4.02 |", "| mpjpe | cm | 3.02 |"), repo, record)
     with pytest.raises(RepoFormatError, match="library_name"):
-        C.check_card(text.replace("library_name: epfv2_zoo", "library_name: timm"), repo)
+        C.check_card(text.replace("library_name: epfv2_zoo", "library_name: timm"), repo, record)
 
 
 def test_metrics_need_provenance():

@@ -17,14 +17,14 @@ from epfv2_zoo.cli import main
 from epfv2_zoo.hub import load
 from epfv2_zoo.hub.local_repo import file_sha256
 from epfv2_zoo.models.registry import create_model
-from test_hub_load import tiny_model_and_rig, write_checkpoint
 
-METRICS = {"values": {"mpjpe": 7.25, "pa_mpjpe": 5.5}, "dataset": "synthetic rig, validation clips",
-           "command": "epfv2 test --config recipes/tiny.yaml --ckpt_path x.ckpt"}
+METRICS = {"values": {"mpjpe": 7.25, "pa_mpjpe": 5.5}, "dataset": "synthetic rig, test clips",
+           "command": "epfv2 evaluate x.ckpt --recipe tiny", "baselines": {"mean training pose": {"mpjpe": 18.0}},
+           "units": "cm", "split": "test"}
 
 
 @pytest.fixture
-def checkpoint(tmp_path):
+def checkpoint(tmp_path, tiny_model_and_rig, write_checkpoint):
     model, rig = tiny_model_and_rig()
     return write_checkpoint(tmp_path / "student.ckpt", model, rig, teacher=create_model("epfv2-tiny")), model
 
@@ -57,10 +57,11 @@ def test_publish_with_metrics_install_and_push(checkpoint, tmp_path, fake_remote
                    "--metrics-file", str(tmp_path / "m.json"), "--training-data", "random weights (test)",
                    "--install", "--push"])
     assert rc == 0
-    # the card carries the measured metrics and its metadata parses back
+    # the card carries the measured metrics (in its table: the data has no Hub dataset id) and parses back
     card = ModelCard.load(out / "README.md")
-    assert {r.metric_type: r.metric_value for r in card.data.eval_results} == METRICS["values"]
-    assert "| mpjpe | 7.25 |" in card.text and METRICS["command"] in card.text and "`me/my-tiny`" in card.text
+    assert card.data.eval_results is None and card.data.library_name == "epfv2_zoo"
+    assert "| mpjpe | cm | 7.25 | 18.00 |" in card.text and "| pa_mpjpe | cm | 5.50 | - |" in card.text
+    assert METRICS["command"] in card.text and "`me/my-tiny`" in card.text
     assert json.loads((out / "config.json").read_text())["metrics"] == METRICS
     # --push: the repo is created (exist_ok) and the four files go up in a single commit
     assert [c[0] for c in fake_remote] == ["create_repo", "create_commit"]
@@ -77,7 +78,7 @@ def test_publish_with_metrics_install_and_push(checkpoint, tmp_path, fake_remote
         assert torch.equal(loaded.state_dict()[name], p), name
 
 
-def test_checkpoint_metrics_get_the_recipe_as_provenance(checkpoint, tmp_path):
+def test_checkpoint_metrics_get_the_recipe_as_provenance(checkpoint, tmp_path, tiny_model_and_rig, write_checkpoint):
     from epfv2_zoo.hub import publish_checkpoint
 
     _, model = checkpoint
@@ -85,7 +86,7 @@ def test_checkpoint_metrics_get_the_recipe_as_provenance(checkpoint, tmp_path):
     ckpt = write_checkpoint(tmp_path / "m.ckpt", model, rig, metrics={"mpjpe": 9.5})
     folder = publish_checkpoint(ckpt, tmp_path / "o", "x", training_data="t")
     m = folder.config.metrics
-    assert m.values == {"mpjpe": 9.5} and "recipes/tiny.yaml" in m.command and "recipes/tiny.yaml" in m.dataset
+    assert m.values == {"mpjpe": 9.5} and "--config tiny" in m.command and "recipe tiny" in m.dataset
 
 
 def test_dinov3_teacher_gives_the_student_dinov3_terms(checkpoint, tmp_path):
@@ -98,9 +99,10 @@ def test_dinov3_teacher_gives_the_student_dinov3_terms(checkpoint, tmp_path):
     assert "DINOv3 License" in (tmp_path / "o" / "README.md").read_text()
 
 
-def test_metrics_file_without_provenance_is_refused(checkpoint, tmp_path):
+def test_metrics_file_without_provenance_is_refused(checkpoint, tmp_path, capsys):
     ckpt, _ = checkpoint
     (tmp_path / "m.json").write_text(json.dumps({"mpjpe": 1.0}))
-    with pytest.raises(ValueError, match="dataset and the command"), pytest.warns(UserWarning):
-        main(["publish", str(ckpt), "--name", "x", "--repo-id", "me/x", "--out", str(tmp_path / "o"),
-              "--metrics-file", str(tmp_path / "m.json"), "--training-data", "t"])
+    with pytest.warns(UserWarning):
+        rc = main(["publish", str(ckpt), "--name", "x", "--repo-id", "me/x", "--out", str(tmp_path / "o"),
+                   "--metrics-file", str(tmp_path / "m.json"), "--training-data", "t"])
+    assert rc == 2 and "dataset and the command" in capsys.readouterr().err

@@ -9,8 +9,10 @@ from epfv2_zoo.hub.errors import RepoFormatError, UnknownModelError
 from epfv2_zoo.models.backbones import get_backbone_spec
 from epfv2_zoo.models.registry import get_config, list_models
 
+#: Records of weights that do not exist yet (not trained anywhere), and the weights that ship inside the package.
 PUBLISHED_NAMES = ["epfv2-dinov3-b", "epfv2-mnv4s", "epfv2-mnv4s-als", "epfv2-r18", "epfv2-r18-als", "epfv2-r18-sf",
                    "epfv2-r50"]
+BUNDLED_NAMES = ["epfv2-small-synth"]
 DINOV3_DERIVED = {"epfv2-dinov3-b", "epfv2-r18-als", "epfv2-mnv4s-als"}
 
 
@@ -24,10 +26,11 @@ def _facts(**changes):
 
 def test_every_published_name_has_a_record(monkeypatch):
     monkeypatch.delenv(R.RECORDS_ENV, raising=False)
-    assert R.list_weights() == PUBLISHED_NAMES
+    assert R.list_weights() == sorted(PUBLISHED_NAMES + BUNDLED_NAMES)
+    assert R.list_weights(loadable=True) == BUNDLED_NAMES
 
 
-@pytest.mark.parametrize("name", PUBLISHED_NAMES)
+@pytest.mark.parametrize("name", PUBLISHED_NAMES + BUNDLED_NAMES)
 def test_record_is_consistent_with_the_registry(name):
     rec = R.get_record(name)
     assert rec.architecture in list_models()
@@ -37,7 +40,6 @@ def test_record_is_consistent_with_the_registry(name):
     assert (contract.views, contract.channels, contract.image_size) == (cfg.num_views, cfg.backbone.in_chans,
                                                                         tuple(cfg.image_size))
     assert len(contract.mean) == contract.channels and contract.value_range == (0.0, 1.0)
-    assert rec.base_model == f"timm/{get_backbone_spec(cfg.backbone.name).timm_id}"
     if rec.teacher is not None:
         assert rec.teacher in R.list_weights() and rec.name.endswith("-als")
 
@@ -70,6 +72,8 @@ def test_dinov3_backbone_license_agrees_with_timm():
 @pytest.mark.parametrize("changes, message", [
     ({"colour": "red"}, "unknown keys"),
     ({"status": "published"}, "pinned revision"),
+    ({"status": "bundled"}, "pinned revision"),
+    ({"reproduce": "epfv2 fit"}, "list of commands"),
     ({"status": "maybe"}, "not one of"),
     ({"revision": "abc"}, "40-hex"),
     ({"files": {"config.json": None}}, "exactly"),

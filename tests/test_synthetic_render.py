@@ -150,7 +150,8 @@ def test_sub_range_renders_the_same_pixels():
     full = render_motion(motion.joints_world, rig, seed=1, world_from_head=motion.world_from_head, subject=subject)
     part = render_motion(motion.joints_world[3:6], rig, seed=1, world_from_head=motion.world_from_head[3:6],
                          subject=subject, frame_indices=torch.arange(3, 6))
-    assert torch.allclose(full.images[:, 3:6], part.images, atol=1e-6)
+    # float32 shading sums in another order on some CPUs (up to ~3e-5 here); far below one 8-bit grey level (4e-3)
+    assert torch.allclose(full.images[:, 3:6], part.images, atol=1e-4)
 
 
 def test_rgb_headset_b_and_joints_only_input():

@@ -27,40 +27,55 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--training-data", default=None, help="what it was trained on (default: the record's)")
     parser.add_argument("--teacher", default=None, help="ALS students: the teacher's weight name")
     parser.add_argument("--rig", default=None, help="rig file (.json/.yaml) when the checkpoint has none")
+    parser.add_argument("--run-config", default=None,
+                        help="the run's LightningCLI config.yaml, for checkpoints that do not carry it")
     parser.add_argument("--install", action="store_true", help="install the folder into the local HF cache")
+    parser.add_argument("--bundle", action="store_true",
+                        help="print the record lines that ship the folder inside the package (status: bundled)")
     parser.add_argument("--push", action="store_true", help="create the Hub repo and upload it in one commit")
     parser.add_argument("--private", action="store_true", help="with --push: create a private repo")
 
 
-def _read_metrics_file(path: str) -> tuple[dict[str, float], str | None, str | None]:
-    data = json.loads(Path(path).read_text())
+def read_metrics_file(path: str):
+    """A :class:`~epfv2_zoo.hub.repo_config.MetricsInfo` from a metrics JSON: ``{name: number}``, or the object
+    ``epfv2 evaluate --out`` writes (``values`` plus ``dataset``, ``command``, ``baselines``, ``units``, ``split``)."""
+    from epfv2_zoo.hub.repo_config import MetricsInfo
+
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"cannot read metrics file {path}: {e}") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a JSON object")
-    if "values" in data:
-        unknown = sorted(set(data) - {"values", "dataset", "command"})
-        if unknown:
-            raise ValueError(f"{path}: unknown keys {unknown}; allowed: values, dataset, command")
-        return dict(data["values"]), data.get("dataset"), data.get("command")
-    return dict(data), None, None
+    if "values" not in data:
+        return data  # {name: number}: the dataset and command come from the options
+    allowed = {"values", "dataset", "command", "baselines", "units", "split"}
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise ValueError(f"{path}: unknown keys {unknown}; allowed: {', '.join(sorted(allowed))}")
+    return MetricsInfo(**data)
 
 
 def run(args: argparse.Namespace) -> int:
     from epfv2_zoo.geometry.rig import Rig
-    from epfv2_zoo.hub.local_repo import install_to_cache
+    from epfv2_zoo.hub.local_repo import folder_commit, install_to_cache
     from epfv2_zoo.hub.publish import publish_checkpoint, push_folder, record_update
 
-    metrics, dataset, command = (None, None, None)
-    if args.metrics_file:
-        metrics, dataset, command = _read_metrics_file(args.metrics_file)
     out = Path(args.out or Path("published") / args.name)
     folder = publish_checkpoint(
-        args.checkpoint, out, args.name, rig=Rig.load(args.rig) if args.rig else None, metrics=metrics,
-        metrics_dataset=args.metrics_dataset or dataset, metrics_command=args.metrics_command or command,
-        training_data=args.training_data, teacher=args.teacher, repo_id=args.repo_id)
+        args.checkpoint, out, args.name, rig=Rig.load(args.rig) if args.rig else None,
+        metrics=read_metrics_file(args.metrics_file) if args.metrics_file else None,
+        metrics_dataset=args.metrics_dataset, metrics_command=args.metrics_command,
+        training_data=args.training_data, teacher=args.teacher, repo_id=args.repo_id, bundle=args.bundle,
+        run_config=Path(args.run_config).read_text() if args.run_config else None)
     print(f"wrote {folder.path}: " + ", ".join(f"{f} (sha256 {h[:12]})" for f, h in folder.sha256.items()))
     if args.install:
         commit = install_to_cache(folder.path, args.repo_id)
         print(f"installed into the local Hugging Face cache as {args.repo_id}@main (local commit {commit})")
+    if args.bundle:
+        print(f"to ship it inside the package as {args.name!r}, put the folder at epfv2_zoo/weights/{args.name} and "
+              f"these lines in epfv2_zoo/hub/model_cards/{args.name}.yaml:")
+        print(record_update(folder, folder_commit(folder.path), status="bundled"))
     if args.push:
         commit = push_folder(folder.path, args.repo_id, private=args.private or None)
         print(f"pushed {args.repo_id} in one commit {commit}; pin it in model_cards/{args.name}.yaml:")

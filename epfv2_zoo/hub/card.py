@@ -17,6 +17,7 @@ from typing import Any
 from epfv2_zoo.hub.errors import RepoFormatError
 from epfv2_zoo.hub.records import MODEL_CARDS_DIR, WeightRecord, input_contract_of
 from epfv2_zoo.hub.repo_config import RepoConfig
+from epfv2_zoo.metrics.report import BASELINE_ROWS, metric_unit
 
 TEMPLATE_PATH = MODEL_CARDS_DIR / "template.md"
 LIBRARY_NAME = "epfv2_zoo"
@@ -32,26 +33,38 @@ _LICENSE_NOTES = {"dinov3-license": "These weights derive from Meta's DINOv3 (an
                                     "the DINOv3 License's terms apply, not Apache-2.0."}
 
 
-def base_model_of(repo: RepoConfig) -> str:
-    """The backbone's pretrained weights on the Hub (``timm/<arch>.<tag>``)."""
+def base_model_of(repo: RepoConfig) -> str | None:
+    """The backbone's pretrained weights on the Hub (``timm/<arch>.<tag>``) when training really started from them
+    (``config.json``'s ``backbone.pretrained``); None for a backbone trained from random init."""
     from epfv2_zoo.models.backbones import get_backbone_spec
 
+    if not repo.model.backbone.pretrained:
+        return None
     return f"timm/{get_backbone_spec(repo.model.backbone.name).timm_id}"
 
 
-def _slug(text: str) -> str:
-    return "".join(c if c.isalnum() else "-" for c in text.lower()).strip("-")[:96] or "unknown"
+def model_index(repo: RepoConfig, record: WeightRecord | None = None) -> list[Any]:
+    """The card's model-index entries (``huggingface_hub.EvalResult``): one per measured metric id, named with its
+    unit, on the split it was measured on. The Hub reads ``dataset.type`` as a dataset id, so entries exist only when
+    the record names the real Hub dataset the metrics were measured on (``datasets``); metrics on the synthetic rig
+    stay in the card's body table. The baselines never enter the model-index: they are not results of the model."""
+    from huggingface_hub import EvalResult
+
+    m = repo.metrics
+    if not m.values or record is None or not record.datasets:
+        return []
+    # the command that measured them is in the card body (EvalResult's source needs a URL we do not have)
+    return [EvalResult(task_type=TASK_TYPE, task_name=TASK_NAME, dataset_type=record.datasets[0],
+                       dataset_name=record.datasets[0], dataset_split=m.split, metric_type=key,
+                       metric_name=f"{key} ({metric_unit(key, m.units)})", metric_value=value)
+            for key, value in m.values.items()]
 
 
 def card_data(repo: RepoConfig, record: WeightRecord | None = None) -> Any:
     """The card's YAML metadata as a ``huggingface_hub.ModelCardData``."""
-    from huggingface_hub import EvalResult, ModelCardData
+    from huggingface_hub import ModelCardData
 
-    m = repo.metrics
-    # the command that measured them is in the card body (EvalResult's source needs a URL we do not have)
-    evals = [EvalResult(task_type=TASK_TYPE, task_name=TASK_NAME, dataset_type=_slug(m.dataset or ""),
-                        dataset_name=m.dataset or "", metric_type=key, metric_name=key, metric_value=value)
-             for key, value in m.values.items()] or None
+    evals = model_index(repo, record) or None
     tags = [*BASE_TAGS, repo.architecture] + (["auto-labeling", "distillation"] if repo.training.teacher else [])
     return ModelCardData(
         model_name=repo.name, library_name=LIBRARY_NAME, license=repo.license.id, license_name=repo.license.name,
@@ -61,7 +74,8 @@ def card_data(repo: RepoConfig, record: WeightRecord | None = None) -> Any:
 
 
 def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id: str | None = None,
-                num_parameters: int | None = None, template_path: str | Path | None = None) -> str:
+                num_parameters: int | None = None, template_path: str | Path | None = None,
+                status: str | None = None, run_config: str | None = None) -> str:
     """The README.md text of a repo: YAML metadata + body rendered from ``template.md``.
 
     Args:
@@ -69,6 +83,9 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
         record: the weight's facts (text only; the metrics and license always come from ``repo``).
         repo_id: the Hub repo shown in the card (default: the record's, else "not published").
         num_parameters: shown in the card (default: counted by building the architecture).
+        status: how the weights are distributed ("bundled" while the folder is being bundled; default: the
+            record's status).
+        run_config: the repo file holding the training run's LightningCLI config, linked as provenance.
         template_path: another template (default ``model_cards/template.md``).
     """
     import jinja2
@@ -87,7 +104,7 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
         "base_model": base_model_of(repo),
         "num_parameters": f"{num_parameters / 1e6:.2f} M" if num_parameters >= 1e5 else f"{num_parameters:,}",
         "repo_id": repo_id or (record.repo_id if record else "not published"),
-        "status": _status_text(record),
+        "status": _status_text(record, status),
         "license_text": license_text,
         "license_note": _LICENSE_NOTES.get(lic.name or "", ""),
         "input": input_contract_of(cfg, repo.training.rig),
@@ -97,9 +114,14 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
         "training_data": repo.training.data,
         "teacher": repo.training.teacher,
         "recipe": repo.training.recipe,
+        "run_config": run_config,
         "metrics": dict(repo.metrics.values),
+        "units": {k: metric_unit(k, repo.metrics.units) for k in repo.metrics.values},
+        "baselines": dict(repo.metrics.baselines),
+        "baseline_notes": {k: BASELINE_ROWS.get(k, "") for k in repo.metrics.baselines},
         "metrics_dataset": repo.metrics.dataset,
         "metrics_command": repo.metrics.command,
+        "reproduce": list(record.reproduce) if record and record.reproduce else [],
         "intended_use": record.intended_use if record else _DEFAULT_INTENDED_USE,
         "limitations": record.limitations if record else _DEFAULT_LIMITATIONS,
     }
@@ -108,10 +130,13 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
     return env.from_string(template).render(**ctx)
 
 
-def _status_text(record: WeightRecord | None) -> str:
+def _status_text(record: WeightRecord | None, status: str | None) -> str:
     """The card renders weights that exist: only a published record is "on the Hub"."""
-    if record is not None and record.status == "published":
+    status = status or (record.status if record is not None else None)
+    if status == "published" and record is not None:
         return f"published, pinned revision `{record.revision}`"
+    if status == "bundled":
+        return "bundled inside the epfv2_zoo package (loads offline, sha256-checked); not published on the Hub"
     return "trained locally; not published on the Hub"
 
 
@@ -122,7 +147,7 @@ def _count_parameters(repo: RepoConfig) -> int:
     return sum(p.numel() for p in build_epfv2(inference_config(repo.model)).parameters())
 
 
-def check_card(text: str, repo: RepoConfig) -> Any:
+def check_card(text: str, repo: RepoConfig, record: WeightRecord | None = None) -> Any:
     """Parse a rendered card back with huggingface_hub and check its metadata against ``repo``.
 
     Returns the parsed ``ModelCardData``; raises :class:`RepoFormatError` naming every mismatch.
@@ -142,8 +167,12 @@ def check_card(text: str, repo: RepoConfig) -> Any:
     if not data.tags or LIBRARY_NAME not in data.tags:
         problems.append(f"tags {data.tags!r} lack {LIBRARY_NAME!r}")
     parsed = {r.metric_type: float(r.metric_value) for r in (data.eval_results or [])}
-    if parsed != repo.metrics.values:
-        problems.append(f"model-index metrics {parsed} differ from config.json's {repo.metrics.values}")
+    expected = {r.metric_type: r.metric_value for r in model_index(repo, record)}
+    if parsed != expected:
+        problems.append(f"model-index metrics {parsed} differ from the expected {expected}")
+    for key, value in repo.metrics.values.items():
+        if f"| {key} | {metric_unit(key, repo.metrics.units)} | {value:.2f} |" not in text:
+            problems.append(f"the card's metrics table lacks {key} = {value:.2f}")
     if not repo.metrics.values and "Not yet measured" not in text:
         problems.append("no metrics were measured but the card does not say 'Not yet measured'")
     if problems:

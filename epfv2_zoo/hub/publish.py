@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import warnings
 from dataclasses import dataclass, field
@@ -37,6 +38,8 @@ from epfv2_zoo.hub.repo_config import LicenseInfo, MetricsInfo, RepoConfig, Trai
 from epfv2_zoo.hub.weights import load_state_checked, save_weights
 
 CARD_FILE = "README.md"
+#: The LightningCLI config of the training run, uploaded beside the weights as the card's provenance (optional).
+RUN_CONFIG_FILE = "config.yaml"
 MODEL_PREFIX = "model."
 TEACHER_PREFIX = "teacher."
 
@@ -51,6 +54,7 @@ class Checkpoint:
     metrics: dict[str, float] = field(default_factory=dict)
     recipe: str | None = None
     dropped_teacher_keys: int = 0
+    run_config: str | None = None  # the LightningCLI config (YAML) of the training run
 
 
 @dataclass
@@ -103,8 +107,22 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
     if not isinstance(metrics, dict) or not all(
             isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) for k, v in metrics.items()):
         raise RepoFormatError(f"{path}: epfv2.metrics must map names to numbers, got {metrics!r}")
+    run_config = meta.get("run_config")
+    if run_config is not None and not isinstance(run_config, str):
+        raise RepoFormatError(f"{path}: epfv2.run_config must be YAML text, got {type(run_config).__name__}")
     return Checkpoint(state_dict=state, model_config=cfg, rig=rig, metrics={k: float(v) for k, v in metrics.items()},
-                      recipe=meta["recipe"], dropped_teacher_keys=teacher)
+                      recipe=meta["recipe"], dropped_teacher_keys=teacher, run_config=run_config)
+
+
+def as_metrics_info(metrics: MetricsInfo | dict[str, float] | None, dataset: str | None = None,
+                    command: str | None = None) -> MetricsInfo:
+    """``metrics`` as a :class:`MetricsInfo` (a plain ``{name: value}`` takes ``dataset`` and ``command``)."""
+    if isinstance(metrics, MetricsInfo):
+        if dataset or command:
+            return MetricsInfo(**{**dataclasses.asdict(metrics), "dataset": dataset or metrics.dataset,
+                                  "command": command or metrics.command})
+        return metrics
+    return MetricsInfo(values=dict(metrics or {}), dataset=dataset, command=command)
 
 
 def _license_for(cfg: Any, teacher: str | None, records: dict[str, WeightRecord]) -> LicenseInfo:
@@ -119,10 +137,11 @@ def _license_for(cfg: Any, teacher: str | None, records: dict[str, WeightRecord]
     return LicenseInfo()
 
 
-def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str, metrics: dict[str, float] | None = None,
-                  *, metrics_dataset: str | None = None, metrics_command: str | None = None,
-                  training_data: str | None = None, recipe: str | None = None, teacher: str | None = None,
-                  repo_id: str | None = None) -> PublishedFolder:
+def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str,
+                  metrics: MetricsInfo | dict[str, float] | None = None, *, metrics_dataset: str | None = None,
+                  metrics_command: str | None = None, training_data: str | None = None, recipe: str | None = None,
+                  teacher: str | None = None, repo_id: str | None = None, bundle: bool = False,
+                  run_config: str | None = None) -> PublishedFolder:
     """Write the repo folder of an in-memory EPFv2 (the student only) to ``out_dir``.
 
     Args:
@@ -131,10 +150,14 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str, me
         out_dir: the folder to write (created; existing repo files are overwritten).
         name: the weight name; when a record of that name exists, its facts fill the card and the defaults
             below, and its architecture must match the model's.
-        metrics: measured metrics ``{name: value}``; they need ``metrics_dataset`` and ``metrics_command``.
+        metrics: measured metrics: a :class:`MetricsInfo` (values, baselines, units, split, dataset, command; what
+            ``epfv2 evaluate --out`` writes), or ``{name: value}`` with ``metrics_dataset`` and ``metrics_command``.
         training_data, teacher: provenance (defaults: the record's; without a record ``training_data`` is required).
         recipe: the training recipe (path or name).
         repo_id: the Hub repo shown in the card (default: the record's).
+        bundle: the folder is to ship inside the package (the card says so).
+        run_config: the LightningCLI config (YAML) of the training run, written as ``config.yaml`` and linked from
+            the card.
     """
     cfg = model.cfg
     records = load_records()
@@ -153,24 +176,30 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str, me
     repo = RepoConfig(
         name=name, architecture=architecture, model=cfg,
         training=TrainingInfo(data=data, rig=rig.name, recipe=recipe, teacher=teacher),
-        metrics=MetricsInfo(values=dict(metrics or {}), dataset=metrics_dataset, command=metrics_command),
+        metrics=as_metrics_info(metrics, metrics_dataset, metrics_command),
         license=_license_for(cfg, teacher, records))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     repo.save(out / "config.json")
     save_weights(model, out / "model.safetensors")
     rig.save(out / "rig.json")
-    card = render_card(repo, record, repo_id=repo_id,
-                       num_parameters=sum(p.numel() for p in model.parameters()))
-    check_card(card, repo)
+    if run_config is not None:
+        (out / RUN_CONFIG_FILE).write_text(run_config)
+    elif (out / RUN_CONFIG_FILE).exists():
+        (out / RUN_CONFIG_FILE).unlink()  # a stale run config from an earlier publish into this folder
+    card = render_card(repo, record, repo_id=repo_id, num_parameters=sum(p.numel() for p in model.parameters()),
+                       status="bundled" if bundle else None, run_config=RUN_CONFIG_FILE if run_config else None)
+    check_card(card, repo, record)
     (out / CARD_FILE).write_text(card)
-    return PublishedFolder(path=out, sha256={f: file_sha256(out / f) for f in (*REPO_FILES, CARD_FILE)}, config=repo)
+    files = (*REPO_FILES, CARD_FILE) + ((RUN_CONFIG_FILE,) if run_config is not None else ())
+    return PublishedFolder(path=out, sha256={f: file_sha256(out / f) for f in files}, config=repo)
 
 
 def publish_checkpoint(checkpoint: str | Path, out_dir: str | Path, name: str, *, rig: Any = None,
-                       metrics: dict[str, float] | None = None, metrics_dataset: str | None = None,
+                       metrics: MetricsInfo | dict[str, float] | None = None, metrics_dataset: str | None = None,
                        metrics_command: str | None = None, training_data: str | None = None,
-                       teacher: str | None = None, repo_id: str | None = None) -> PublishedFolder:
+                       teacher: str | None = None, repo_id: str | None = None, bundle: bool = False,
+                       run_config: str | None = None) -> PublishedFolder:
     """Write the repo folder of a training checkpoint (the student only; see :func:`read_checkpoint`).
 
     ``metrics`` (e.g. from ``--metrics-file``) replace the checkpoint's; ``rig`` replaces its rig (required when
@@ -193,7 +222,8 @@ def publish_checkpoint(checkpoint: str | Path, out_dir: str | Path, name: str, *
         metrics_command = f"epfv2 fit --config {ckpt.recipe}  # validation at the end of training"
     return publish_model(model, rig, out_dir, name, values, metrics_dataset=metrics_dataset,
                          metrics_command=metrics_command, training_data=training_data, recipe=ckpt.recipe,
-                         teacher=teacher, repo_id=repo_id)
+                         teacher=teacher, repo_id=repo_id, bundle=bundle,
+                         run_config=run_config if run_config is not None else ckpt.run_config)
 
 
 def push_folder(folder: str | Path, repo_id: str, *, private: bool | None = None, token: str | None = None,
@@ -204,6 +234,7 @@ def push_folder(folder: str | Path, repo_id: str, *, private: bool | None = None
     folder = Path(folder)
     names = [*REPO_FILES, CARD_FILE]
     missing = [n for n in names if not (folder / n).is_file()]
+    names += [RUN_CONFIG_FILE] if (folder / RUN_CONFIG_FILE).is_file() else []
     if missing:
         raise RepoFormatError(f"{folder}: missing {missing}; write it with `epfv2 publish` first")
     api = api or HfApi(token=token)
@@ -214,9 +245,10 @@ def push_folder(folder: str | Path, repo_id: str, *, private: bool | None = None
     return info.oid
 
 
-def record_update(folder: PublishedFolder, commit: str) -> str:
-    """The YAML lines to paste into ``model_cards/<name>.yaml`` after a push (status, revision, sha256, metrics)."""
-    lines = ["status: published", f"revision: {commit}", "files:"]
+def record_update(folder: PublishedFolder, commit: str, status: str = "published") -> str:
+    """The YAML lines to paste into ``epfv2_zoo/hub/model_cards/<name>.yaml`` after a push (``published``) or to
+    bundle the folder (``bundled``): status, revision, sha256, metrics."""
+    lines = [f"status: {status}", f"revision: {commit}", "files:"]
     lines += [f"  {f}: {folder.sha256[f]}" for f in REPO_FILES]
     m = folder.config.metrics
     lines.append(f"metrics: {json.dumps(m.values)}")

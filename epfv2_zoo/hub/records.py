@@ -1,14 +1,14 @@
 """Weight records: one typed :class:`WeightRecord` per published weight name (timm's pretrained-tag idea).
 
-The records are data: every ``model_cards/<name>.yaml`` facts file *is* a record, and the same file gives the
+The records are data: every ``epfv2_zoo/hub/model_cards/<name>.yaml`` facts file (package data) *is* a record, and the same file gives the
 model card its text (:mod:`epfv2_zoo.hub.card`), so the registry and the cards cannot disagree. A facts file is
 read strictly (unknown or missing keys raise :class:`~epfv2_zoo.hub.errors.RepoFormatError`). Schema::
 
     name: epfv2-r18                 # the weight name users pass to epfv2_zoo.load
     architecture: epfv2-r18         # registered architecture (epfv2_zoo.list_models())
-    status: not yet trained         # published | local-only | not yet trained
+    status: not yet trained         # bundled | published | local-only | not yet trained
     repo_id: epfv2-zoo/epfv2-r18    # Hugging Face Hub repo
-    revision: null                  # pinned Hub commit sha (40 hex); null = never pushed
+    revision: null                  # pinned commit sha (40 hex); null = never pushed
     files:                          # sha256 of each repo file at `revision`; null = unknown (never pushed)
       config.json: null
       model.safetensors: null
@@ -26,13 +26,18 @@ read strictly (unknown or missing keys raise :class:`~epfv2_zoo.hub.errors.RepoF
     metrics: {}                     # measured metrics {name: value}; empty until trained (never invented)
     metrics_dataset: null           # what the metrics were measured on
     metrics_command: null           # the command that measured them
+    reproduce: []                   # optional: the commands that train, publish and measure these weights
 
-Statuses: ``published`` (on the Hub at a pinned revision with sha256 of every file), ``local-only`` (a model
+Statuses: ``bundled`` (the repo folder ships inside the package, ``epfv2_zoo/weights/<name>/``; ``revision`` is the
+commit :func:`epfv2_zoo.hub.local_repo.install_to_cache` gives that folder, and :func:`epfv2_zoo.load` reads it
+through the Hugging Face cache with the same hash checks as a download), ``published`` (on the Hub at a pinned
+revision with sha256 of every file), ``local-only`` (a model
 installed into this machine's Hugging Face cache, e.g. by ``epfv2 demo``; no pinned revision), ``not yet trained``
 (no weights exist anywhere; :func:`epfv2_zoo.load` still finds a local install of the repo id in the cache).
 
-The input contract (views, channels, image size, normalisation) and the backbone's ``base_model`` are *derived*
-from the architecture's registered config and backbone record, not copied into the facts file.
+The input contract (views, channels, image size, normalisation) is *derived* from the architecture's registered
+config and backbone record, not copied into the facts file; a card's ``base_model`` comes from the trained weights'
+``config.json`` (only when the backbone really started from timm's pretrained weights).
 
 Extra records: ``EPFV2_ZOO_RECORDS`` holds facts files or folders of them (``os.pathsep``-separated); their
 records are added to, and override by name, the built-in ones (used by tests and by private deployments).
@@ -49,13 +54,16 @@ from typing import Any, Literal
 import yaml
 
 from epfv2_zoo.hub.errors import RepoFormatError, UnknownModelError
+from epfv2_zoo.resources import package_path
 
-Status = Literal["published", "local-only", "not yet trained"]
-STATUSES: tuple[str, ...] = ("published", "local-only", "not yet trained")
+Status = Literal["bundled", "published", "local-only", "not yet trained"]
+STATUSES: tuple[str, ...] = ("bundled", "published", "local-only", "not yet trained")
+#: Statuses whose weights load without training: pinned revision + sha256 of every file.
+PINNED_STATUSES: tuple[str, ...] = ("bundled", "published")
 #: Files every repo folder holds (README.md, the card, is not hashed: it is documentation, not the model).
 REPO_FILES: tuple[str, ...] = ("config.json", "model.safetensors", "rig.json")
-#: The folder of facts files and the card template.
-MODEL_CARDS_DIR = Path(__file__).resolve().parents[2] / "model_cards"
+#: The folder of facts files and the card template (package data).
+MODEL_CARDS_DIR = package_path("hub", "model_cards")
 RECORDS_ENV = "EPFV2_ZOO_RECORDS"
 #: The Hub organisation the zoo publishes under.
 HUB_ORG = "epfv2-zoo"
@@ -111,6 +119,7 @@ class WeightRecord:
     metrics: dict[str, float] = field(default_factory=dict)
     metrics_dataset: str | None = None
     metrics_command: str | None = None
+    reproduce: tuple[str, ...] = ()
     source: str = ""  # the facts file it was read from (not a facts key)
 
     def __post_init__(self) -> None:
@@ -124,10 +133,12 @@ class WeightRecord:
         for fname, digest in self.files.items():
             if digest is not None and not _SHA256.match(digest):
                 raise RepoFormatError(f"{where}: files[{fname!r}] must be a 64-hex sha256 or null, got {digest!r}")
-        if self.status == "published" and (self.revision is None or None in self.files.values()):
-            raise RepoFormatError(f"{where}: a 'published' record needs a pinned revision and the sha256 of every file")
-        if self.status != "published" and self.revision is not None:
-            raise RepoFormatError(f"{where}: only 'published' records pin a revision (status is {self.status!r})")
+        if self.status in PINNED_STATUSES and (self.revision is None or None in self.files.values()):
+            raise RepoFormatError(f"{where}: a {self.status!r} record needs a pinned revision and the sha256 of every "
+                                  "file")
+        if self.status not in PINNED_STATUSES and self.revision is not None:
+            raise RepoFormatError(f"{where}: only bundled or published records pin a revision (status is "
+                                  f"{self.status!r})")
         if self.status == "not yet trained" and self.metrics:
             raise RepoFormatError(f"{where}: a 'not yet trained' record cannot carry metrics")
         if self.metrics and not self.metrics_command:
@@ -139,14 +150,6 @@ class WeightRecord:
     def hub_id(self) -> str:
         """``hf-hub:<repo_id>@<revision>`` (``@main`` while unpinned)."""
         return f"hf-hub:{self.repo_id}@{self.revision or 'main'}"
-
-    @property
-    def base_model(self) -> str:
-        """The backbone's pretrained weights on the Hub, e.g. ``timm/resnet18.tv_in1k``."""
-        from epfv2_zoo.models.backbones import get_backbone_spec
-        from epfv2_zoo.models.registry import get_config
-
-        return f"timm/{get_backbone_spec(get_config(self.architecture).backbone.name).timm_id}"
 
     @property
     def input(self) -> InputContract:
@@ -172,7 +175,7 @@ def input_contract_of(cfg: Any, rig: str) -> InputContract:
 
 
 _FACT_KEYS = tuple(f.name for f in fields(WeightRecord) if f.name != "source")
-_OPTIONAL = ("metrics", "metrics_dataset", "metrics_command")
+_OPTIONAL = ("metrics", "metrics_dataset", "metrics_command", "reproduce")
 
 
 def record_from_dict(data: Any, source: str) -> WeightRecord:
@@ -191,6 +194,10 @@ def record_from_dict(data: Any, source: str) -> WeightRecord:
     if not isinstance(d["datasets"], list):
         raise RepoFormatError(f"{source}: 'datasets' must be a list of Hub dataset ids")
     d["datasets"] = tuple(d["datasets"])
+    reproduce = d.get("reproduce") or []
+    if not isinstance(reproduce, list) or not all(isinstance(c, str) and c.strip() for c in reproduce):
+        raise RepoFormatError(f"{source}: 'reproduce' must be a list of commands")
+    d["reproduce"] = tuple(reproduce)
     d["metrics"] = {str(k): _number(v, f"{source}: metrics[{k!r}]") for k, v in (d.get("metrics") or {}).items()}
     for key in ("name", "architecture", "repo_id", "rig", "training_data", "license", "summary", "intended_use",
                 "limitations"):
@@ -228,7 +235,10 @@ def _facts_files(location: Path) -> list[Path]:
 
 def load_records() -> dict[str, WeightRecord]:
     """All records: the built-in facts files, then those named by ``EPFV2_ZOO_RECORDS`` (overriding by name)."""
-    locations = [MODEL_CARDS_DIR] if MODEL_CARDS_DIR.is_dir() else []
+    if not MODEL_CARDS_DIR.is_dir():
+        raise RepoFormatError(f"the package data folder {MODEL_CARDS_DIR} is missing: this epfv2_zoo install is broken; "
+                              "reinstall it with `pip install --force-reinstall epfv2_zoo`")
+    locations = [MODEL_CARDS_DIR]
     locations += [Path(p) for p in os.environ.get(RECORDS_ENV, "").split(os.pathsep) if p]
     records: dict[str, WeightRecord] = {}
     for loc in locations:
@@ -238,9 +248,10 @@ def load_records() -> dict[str, WeightRecord]:
     return records
 
 
-def list_weights() -> list[str]:
-    """Names of every weight record (published or not; see each record's ``status``)."""
-    return sorted(load_records())
+def list_weights(loadable: bool = False) -> list[str]:
+    """Names of the weight records: all of them, or with ``loadable`` only those whose weights exist (bundled with
+    the package or published on the Hub at a pinned revision)."""
+    return sorted(n for n, r in load_records().items() if not loadable or r.status in PINNED_STATUSES)
 
 
 def get_record(name: str) -> WeightRecord:

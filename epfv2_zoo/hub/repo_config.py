@@ -16,9 +16,11 @@ Hub) holds exactly::
       "name": "epfv2-r18",                    # the weight name (a record name, or a user's own)
       "architecture": "epfv2-r18",            # the registered architecture the config equals, or "custom"
       "model": {...},                         # EPFv2Config.to_dict()
-      "metrics": {"values": {"mpjpe": 4.1},   # measured metrics (units in the name's definition); {} = none yet
+      "metrics": {"values": {"mpjpe": 4.1},   # measured metrics (ids: epfv2_zoo.metrics.report); {} = none yet
+                  "units": "cm",              # length unit of the values
                   "dataset": "...",           # what they were measured on (null when no values)
-                  "command": "epfv2 test ..."},  # the command that measured them (null when no values)
+                  "command": "epfv2 evaluate ...",  # the command that measured them (null when no values)
+                  "baselines": {"mean training pose": {"mpjpe": 18.3}}},  # optional rows measured beside them
       "training": {"data": "...", "recipe": "recipes/x.yaml" | null, "teacher": "epfv2-dinov3-b" | null,
                    "rig": "synthetic_egobody3m"},
       "license": {"id": "apache-2.0", "name": null, "link": null}   # Hub license id; "other" + name + link
@@ -46,19 +48,40 @@ TRAINING_ONLY_FIELDS = (("backbone", "pretrained"), ("backbone", "freeze"), ("ba
 INPUT_SIZE_FIELDS = ((None, "image_size"), ("backbone", "image_size"))
 
 
+def _number_map(values: Any, where: str) -> dict[str, float]:
+    if not isinstance(values, dict):
+        raise RepoFormatError(f"{where} must be an object of name -> number")
+    for k, v in values.items():
+        if not isinstance(k, str) or isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise RepoFormatError(f"{where}: {k!r}: {v!r} is not a name -> number pair")
+    return {k: float(v) for k, v in values.items()}
+
+
 @dataclass
 class MetricsInfo:
+    """Measured metrics (report ids of :mod:`epfv2_zoo.metrics.report`) and the baselines measured beside them.
+
+    ``baselines`` maps a row name ("blank images", "mean training pose", ...) to the same ids, measured on the same
+    data by the same command; they read the model's numbers, they are not results of the model (so they never
+    reach the card's model-index).
+    """
+
     values: dict[str, float] = field(default_factory=dict)
     dataset: str | None = None
     command: str | None = None
+    baselines: dict[str, dict[str, float]] = field(default_factory=dict)
+    units: str = "cm"
+    split: str | None = None  # the split they were measured on ("test", ...)
 
     def __post_init__(self) -> None:
-        for k, v in self.values.items():
-            if not isinstance(k, str) or isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise RepoFormatError(f"metrics: {k!r}: {v!r} is not a name -> number pair")
-        self.values = {k: float(v) for k, v in self.values.items()}
-        if self.values and not (self.dataset and self.command):
+        self.values = _number_map(self.values, "metrics.values")
+        if not isinstance(self.baselines, dict):
+            raise RepoFormatError("metrics.baselines must be an object of row name -> {name: number}")
+        self.baselines = {str(k): _number_map(v, f"metrics.baselines[{k!r}]") for k, v in self.baselines.items()}
+        if (self.values or self.baselines) and not (self.dataset and self.command):
             raise RepoFormatError("metrics: measured values need the dataset and the command that measured them")
+        if self.baselines and not self.values:
+            raise RepoFormatError("metrics: baselines without the model's own values")
 
 
 @dataclass
@@ -146,10 +169,8 @@ def _sub(cls: type, data: Any, key: str) -> Any:
     if unknown or missing:
         raise RepoFormatError(f"{key!r}: unknown keys {unknown}, missing keys {missing}")
     for k, v in data.items():
-        if k != "values" and v is not None and not isinstance(v, str):
+        if k not in ("values", "baselines") and v is not None and not isinstance(v, str):
             raise RepoFormatError(f"{key}.{k} must be a string or null, got {v!r}")
-    if "values" in data and not isinstance(data["values"], dict):
-        raise RepoFormatError(f"{key}.values must be an object of name -> number")
     return cls(**data)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -10,8 +11,8 @@ import torch
 from torch import nn
 
 from epfv2_zoo.hub.errors import RepoFormatError, WeightsMismatchError
-from epfv2_zoo.hub.repo_config import FORMAT
 from epfv2_zoo.models.state_dict import describe_problems, listing, state_dict_problems
+
 
 def load_state_checked(model: nn.Module, state: Mapping[str, torch.Tensor], source: str, strict: bool = True) -> None:
     """Load ``state`` into ``model``; :class:`WeightsMismatchError` listing missing / unexpected keys and shapes.
@@ -35,7 +36,10 @@ def save_weights(model: nn.Module, path: str | Path) -> None:
     from safetensors.torch import save_file
 
     state = {k: v.detach().to("cpu").contiguous() for k, v in model.state_dict().items()}
-    save_file(state, str(path), metadata={"format": "pt", "epfv2_zoo": FORMAT})
+    # One metadata key: safetensors writes its metadata map in hash order, so two keys would make the bytes (and
+    # the sha256 a record pins) differ between two publishes of the same weights. config.json holds the format.
+    save_file(state, str(path), metadata={"format": "pt"})
+    os.chmod(path, 0o644)  # safetensors creates the file 0600; a bundled or uploaded file must be world-readable
 
 
 def read_weights(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, torch.Tensor]:

@@ -499,12 +499,15 @@ def _shared_datamodules() -> tuple[type, type]:
 
 def _publish(model, rig, folder: Path, spec: RunSpec, metrics: dict[str, float]) -> None:
     from epfv2_zoo.hub import publish_model
+    from epfv2_zoo.hub.repo_config import MetricsInfo
+    from epfv2_zoo.metrics.report import report_ids
 
     tmp = folder.with_name(folder.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
+    values = report_ids({METRICS[k].removeprefix("test/"): v for k, v in metrics.items()})
     publish_model(model.eval(), rig, tmp, f"ablation-{spec.variant}-seed{spec.seed}",
-                  {f"test/{k}": v for k, v in metrics.items()}, metrics_dataset="synthetic rig, test split",
-                  metrics_command="epfv2 bench ablations",
+                  MetricsInfo(values=values, dataset="synthetic rig, test split", command="epfv2 bench ablations",
+                              split="test"),
                   training_data=f"synthetic rig, {spec.train_sequences} labeled train sequences (seed "
                                 f"{spec.data_seed})", recipe=f"ablation:{spec.variant}")
     shutil.rmtree(folder, ignore_errors=True)

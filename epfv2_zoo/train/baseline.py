@@ -24,16 +24,23 @@ def mean_training_pose(train: Dataset) -> Tensor:
     """``(J, 3)`` mean of the valid ``joints_headset`` (m, headset frame) over every frame of every clip of ``train``.
 
     Clips are :class:`~epfv2_zoo.data.batch.EgoBatch` items with ``joints_headset (T, J, 3)`` (or ``(1, T, J, 3)``);
-    frames that overlap between clips count once per clip, as training sees them. ValueError when nothing is valid.
+    frames that overlap between clips count once per clip, as training sees them. A dataset with a
+    ``clip_joints_headset(i)`` method (the synthetic rig's) is read through it, without rendering any image.
+    ValueError when nothing is valid.
     """
     total = count = None
+    labels_only = getattr(train, "clip_joints_headset", None)  # synthetic data: labels without rendering images
     for i in range(len(train)):
-        clip = train[i]
-        joints = clip.joints_headset.reshape(-1, *clip.joints_headset.shape[-2:])
-        valid = torch.ones(joints.shape[:-1], dtype=torch.bool) if clip.joint_valid is None else \
-            clip.joint_valid.reshape(joints.shape[:-1])
-        if clip.frame_valid is not None:
-            valid = valid & clip.frame_valid.reshape(-1, 1)
+        if labels_only is not None:
+            joints = labels_only(i)
+            valid = torch.ones(joints.shape[:-1], dtype=torch.bool)  # every synthetic label is valid
+        else:
+            clip = train[i]
+            joints = clip.joints_headset.reshape(-1, *clip.joints_headset.shape[-2:])
+            valid = torch.ones(joints.shape[:-1], dtype=torch.bool) if clip.joint_valid is None else \
+                clip.joint_valid.reshape(joints.shape[:-1])
+            if clip.frame_valid is not None:
+                valid = valid & clip.frame_valid.reshape(-1, 1)
         w = valid.to(joints.dtype)[..., None]
         part, n = (torch.where(w > 0, joints, 0.0) * w).sum(0), w.sum(0)
         total, count = (part, n) if total is None else (total + part, count + n)
@@ -73,7 +80,8 @@ def _probe_images(batch: Any, other: Any, mode: str) -> Tensor:
 
 @torch.no_grad()
 def image_probe_metrics(model: torch.nn.Module, test: Dataset, *, batch_size: int = 8, units: str = "cm",
-                        modes: tuple[str, ...] = IMAGE_PROBES) -> dict[str, dict[str, float]]:
+                        modes: tuple[str, ...] = IMAGE_PROBES, pa_mpjpe: bool = False, uncertainty: bool = False,
+                        progress: Any = None) -> dict[str, dict[str, float]]:
     """How much a network's predictions depend on its images: test metrics with the images replaced.
 
     Every clip ``i`` of ``test`` is fed to ``model`` (an ``EPFv2``, put in eval mode) with its own headset poses and
@@ -82,7 +90,10 @@ def image_probe_metrics(model: torch.nn.Module, test: Dataset, *, batch_size: in
     but not this one; needs at least 2 clips). A model whose ``blank`` error is close to its ``real`` error predicts
     from the headset trajectory alone: its numbers say little about the image pathway (the motion prior does the work).
 
-    Returns ``{mode: PoseMetrics keys (mpjpe, mpjve, mpjpe/<part>, in units)}``.
+    ``pa_mpjpe`` / ``uncertainty`` add those PoseMetrics members (``uncertainty`` needs the model's uncertainty head);
+    ``progress`` wraps the batch-start iterable (e.g. ``tqdm``).
+
+    Returns ``{mode: PoseMetrics keys (mpjpe, mpjve, mpjpe/<part>, ..., in units)}``.
     """
     from epfv2_zoo.data.batch import collate_batches
 
@@ -94,15 +105,18 @@ def image_probe_metrics(model: torch.nn.Module, test: Dataset, *, batch_size: in
         raise ValueError(f"the other_clip probe needs at least 2 test clips, got {n}")
     was_training = model.training
     model.eval()
-    metrics = {mode: PoseMetrics.from_skeleton(model.skeleton, units=units) for mode in modes}
+    metrics = {mode: PoseMetrics.from_skeleton(model.skeleton, units=units, pa_mpjpe=pa_mpjpe, uncertainty=uncertainty)
+               for mode in modes}
+    starts = range(0, n, batch_size)
     try:
-        for start in range(0, n, batch_size):
+        for start in (progress(starts) if progress is not None else starts):
             idx = range(start, min(start + batch_size, n))
             batch = collate_batches([test[i] for i in idx])
             other = collate_batches([test[(i + n // 2) % n] for i in idx]) if "other_clip" in modes else None
             for mode in modes:
                 out = model(dataclasses.replace(batch, images=_probe_images(batch, other, mode)))
-                metrics[mode].update(out.joints_headset, batch.joints_headset, batch.joint_valid, batch.frame_valid)
+                metrics[mode].update(out.joints_headset, batch.joints_headset, batch.joint_valid, batch.frame_valid,
+                                     chol=out.cholesky if uncertainty else None)
     finally:
         model.train(was_training)
     return {mode: {k: float(v) for k, v in m.compute().items()} for mode, m in metrics.items()}

@@ -5,7 +5,8 @@ The module owns optimisation, losses and metrics; it never builds datasets (Data
 metrics are reported in centimetres in the headset frame (EgoBody3M convention) unless ``metric_units`` says otherwise.
 
 Checkpoints carry, besides Lightning's own keys, ``checkpoint["epfv2"] = {"model_config": EPFv2Config dict, "rig": Rig
-dict or None, "metrics": {...}, "recipe": str or None}``, which is what ``epfv2 publish`` reads. Only the model being
+dict or None, "metrics": {...}, "recipe": str or None, "run_config": the run's LightningCLI config (YAML) or None}``,
+which is what ``epfv2 publish`` reads. Only the model being
 trained is saved (a teacher never is).
 """
 
@@ -257,7 +258,8 @@ class EPFv2Supervised(L.LightningModule):
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["state_dict"] = {k: v for k, v in checkpoint["state_dict"].items() if not k.startswith("teacher.")}
         checkpoint["epfv2"] = {"model_config": self.model.cfg.to_dict(), "rig": self.rig_dict,
-                               "metrics": dict(self.last_metrics), "recipe": self.recipe}
+                               "metrics": dict(self.last_metrics), "recipe": self.recipe,
+                               "run_config": getattr(self, "run_config", None)}
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         meta = checkpoint.get("epfv2", {})

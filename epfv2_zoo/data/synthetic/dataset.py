@@ -31,11 +31,14 @@ import torch
 from torch.utils.data import Dataset
 
 from epfv2_zoo.data.batch import EgoBatch
+from epfv2_zoo.data.synthetic.headset import headset_pose
 from epfv2_zoo.data.synthetic.motion import Motion, generate_motion
 from epfv2_zoo.data.synthetic.rigs import get_mount, get_rig
 from epfv2_zoo.data.synthetic.scene import get_style, sample_scene
 from epfv2_zoo.data.synthetic.sequence import render_motion
 from epfv2_zoo.data.synthetic.subject import Subject, sample_subject
+from epfv2_zoo.geometry.named_rigs import DEFAULT_IMAGE_SIZE
+from epfv2_zoo.geometry.transforms import apply_transform, invert_transform
 
 #: Split names; each split's seed code is its position (new splits go at the end, so older splits keep their data).
 SPLITS = ("train", "val", "test", "unlabeled", "shifted", "headset_b_train", "headset_b_test", "headset_b_val")
@@ -64,7 +67,7 @@ class SyntheticConfig:
         cache: keep rendered sequences in memory (module docstring).
     """
 
-    image_size: tuple[int, int] = (96, 120)
+    image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE
     clip_len: int = 16
     stride: int = 8
     sequence_length: int = 150
@@ -177,6 +180,18 @@ class SyntheticEgoDataset(Dataset):
             frame_indices=torch.arange(start, stop), mount=self.mount,
         )
         return dataclasses.replace(batch, images=_quantize(batch.images))
+
+    def clip_joints_headset(self, i: int) -> torch.Tensor:
+        """``(T, J, 3)`` ground-truth joints of clip ``i`` in the headset frame (m), computed from the motion alone
+        (nothing is rendered): what ``self[i].joints_headset[0]`` holds, for label-only statistics (mean pose).
+        Not available for the ``unlabeled`` split."""
+        if self.split == "unlabeled":
+            raise ValueError("the unlabeled split exposes no labels")
+        seq, start = self.clips[i]
+        _, motion = self._motion(seq)
+        stop = start + self.cfg.clip_len
+        world_from_headset = headset_pose(motion.world_from_head[start:stop].float(), self.mount)
+        return apply_transform(invert_transform(world_from_headset), motion.joints_world[start:stop].float())
 
     def sequence(self, index: int) -> EgoBatch:
         """The whole sequence ``index`` (B = 1, T = sequence_length); without labels in ``unlabeled``."""

@@ -1,0 +1,119 @@
+"""Score weights on the synthetic benchmark: the model's test metrics beside the floors it must be read against.
+
+For a model and the synthetic data config of its recipe (:func:`synthetic_config_of_recipe`), :func:`evaluate_synthetic`
+measures on the test split (cm, headset frame):
+
+* the model with its own images (MPJPE, MPJVE, PA-MPJPE, per part, uncertainty calibration);
+* the image probes (``epfv2_zoo.train.baseline.image_probe_metrics``): every pixel set to the clip's mean intensity
+  ("blank images") and another clip's images; a model whose blank row equals its real row predicts from the headset
+  trajectory alone;
+* the mean training pose (no input at all), from the training split's labels (nothing is rendered).
+
+``epfv2 evaluate`` prints these rows and writes them as the ``--metrics-file`` that ``epfv2 publish`` puts on the card.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from epfv2_zoo.metrics.report import BASELINE_ROWS, report_ids
+
+SYNTHETIC_DATAMODULE = "epfv2_zoo.train.data.SyntheticDataModule"
+#: Row names of :attr:`Evaluation.baselines` (described in :data:`epfv2_zoo.metrics.report.BASELINE_ROWS`).
+BLANK, OTHER, MEAN_POSE = BASELINE_ROWS
+#: The ids a baseline row reports (the rest needs the model's own output).
+BASELINE_IDS = ("mpjpe", "mpjve", "mpjpe_wrists", "mpjpe_shoulders", "mpjpe_legs", "mpjpe_feet")
+
+
+@dataclass
+class Evaluation:
+    """One evaluation: the model's row and the baseline rows, in report ids (:mod:`epfv2_zoo.metrics.report`).
+
+    Attributes:
+        dataset: what was measured (split, sequence count, clip length, seed, recipe).
+        values: the model with its own images.
+        baselines: ``{row name: values}``: blank images, another clip's images, the mean training pose.
+        units: length unit of the values.
+        command: the command that measured it (set by the caller).
+        split: the split measured.
+    """
+
+    dataset: str
+    values: dict[str, float]
+    baselines: dict[str, dict[str, float]] = field(default_factory=dict)
+    units: str = "cm"
+    command: str | None = None
+    split: str = "test"
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def synthetic_config_of_recipe(recipe: str | Path) -> tuple[Any, int]:
+    """``(SyntheticConfig, eval batch size)`` of a recipe (name or file) that trains on the synthetic rig."""
+    from epfv2_zoo.data.synthetic import SyntheticConfig
+    from epfv2_zoo.recipes import resolve_recipe
+
+    path = Path(resolve_recipe(str(recipe)))
+    data = (yaml.safe_load(path.read_text()) or {}).get("data") or {}
+    if data.get("class_path") != SYNTHETIC_DATAMODULE:
+        raise ValueError(f"recipe {recipe} does not train on the synthetic rig (its data is "
+                         f"{data.get('class_path')!r}); evaluate it with `epfv2 test --config {recipe}`")
+    init = data.get("init_args") or {}
+    return SyntheticConfig(**(init.get("config") or {})), int(init.get("eval_batch_size", 8))
+
+
+def evaluate_synthetic(model: Any, data_cfg: Any, *, recipe: str | None = None, test_sequences: int | None = None,
+                       batch_size: int = 8, units: str = "cm", progress: bool = True) -> Evaluation:
+    """Measure ``model`` (an ``EPFv2``) on the synthetic test split of ``data_cfg`` (module docstring).
+
+    Args:
+        model: the network (put in eval mode for the measurement, restored after).
+        data_cfg: the :class:`~epfv2_zoo.data.synthetic.SyntheticConfig` the model was trained with.
+        recipe: the recipe's name, for the dataset description.
+        test_sequences: evaluate on the first N test sequences only (default: the config's).
+        batch_size: clips per forward.
+        units: "cm" (EgoBody3M convention) or "mm".
+        progress: show a progress bar over the batches.
+    """
+    from epfv2_zoo.data.synthetic import SyntheticEgoDataset
+    from epfv2_zoo.train.baseline import image_probe_metrics, mean_pose_metrics
+
+    if test_sequences is not None:
+        if not 1 <= test_sequences:
+            raise ValueError(f"test_sequences must be >= 1, got {test_sequences}")
+        data_cfg = dataclasses.replace(data_cfg, test_sequences=test_sequences)
+    test, train = SyntheticEgoDataset(data_cfg, "test"), SyntheticEgoDataset(data_cfg, "train")
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        def bar(it):
+            return tqdm(it, desc="evaluate", unit="batch", leave=False)
+    rows = image_probe_metrics(model, test, batch_size=batch_size, units=units, pa_mpjpe=True,
+                               uncertainty=model.uncertainty_head is not None, progress=bar)
+    mean_pose = mean_pose_metrics(train, test, model.skeleton, units=units)
+    base = {BLANK: rows["blank"], OTHER: rows["other_clip"], MEAN_POSE: mean_pose}
+    n = data_cfg.test_sequences
+    dataset = (f"the synthetic rig's test split ({n} held-out subjects and motions, {len(test)} clips of "
+               f"{data_cfg.clip_len} frames at {data_cfg.image_size[0]}x{data_cfg.image_size[1]}, data seed "
+               f"{data_cfg.seed}" + (f", recipe {recipe}" if recipe else "") + "), headset frame")
+    return Evaluation(dataset=dataset, values=report_ids(rows["real"]),
+                      baselines={k: {i: v for i, v in report_ids(r).items() if i in BASELINE_IDS}
+                                 for k, r in base.items()}, units=units)
+
+
+def table(evaluation: Evaluation) -> str:
+    """A markdown table: the model's row and the baseline rows over :data:`BASELINE_IDS` (+ PA-MPJPE)."""
+    ids = ("mpjpe", "mpjve", "pa_mpjpe") + BASELINE_IDS[2:]
+    head = ["MPJPE", "MPJVE", "PA-MPJPE"] + [i.split("_", 1)[1] for i in BASELINE_IDS[2:]]
+    rows = {"this model (its own images)": evaluation.values, **evaluation.baselines}
+    lines = [f"| {evaluation.units} | " + " | ".join(head) + " |", "|---" * (len(ids) + 1) + "|"]
+    for name, values in rows.items():
+        lines.append(f"| {name} | " + " | ".join(f"{values[i]:.2f}" if i in values else "-" for i in ids) + " |")
+    return "\n".join(lines)

@@ -1,0 +1,67 @@
+"""``epfv2 evaluate WEIGHTS``: score weights on the synthetic test split beside the blank-image probe and the mean pose.
+
+``WEIGHTS`` is a weight name (``epfv2-small-synth``), ``hf-hub:org/repo[@rev]``, a repo folder, or a training
+checkpoint (``.ckpt``). The data come from the recipe it was trained with (``config.json``'s ``training.recipe``, or
+``--recipe``), which must train on the synthetic rig. Prints one table (cm, headset frame) and, with ``--out``,
+writes the JSON that ``epfv2 publish --metrics-file`` puts on a model card.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("weights", metavar="WEIGHTS", help="weight name, hf-hub:org/repo[@rev], repo folder or .ckpt")
+    parser.add_argument("--recipe", default=None,
+                        help="recipe (name or file) whose synthetic data to use (default: the one it was trained with)")
+    parser.add_argument("--test-sequences", type=int, default=None,
+                        help="evaluate on the first N test sequences (default: the recipe's)")
+    parser.add_argument("--batch-size", type=int, default=None, help="clips per forward (default: the recipe's)")
+    parser.add_argument("--out", default=None, help="write the rows as JSON (the --metrics-file of epfv2 publish)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def load_weights(target: str):
+    """``(EPFv2 in eval mode, the recipe it was trained with or None)`` for a weight name, Hub id, folder or .ckpt."""
+    from epfv2_zoo.hub.load import load
+
+    if target.endswith(".ckpt"):
+        from epfv2_zoo.hub.publish import read_checkpoint
+        from epfv2_zoo.hub.repo_config import inference_config
+        from epfv2_zoo.models.build import build_epfv2
+
+        if not Path(target).is_file():
+            raise FileNotFoundError(f"no checkpoint file {target}")
+        ckpt = read_checkpoint(target)
+        model = build_epfv2(inference_config(ckpt.model_config))
+        model.load_state_dict(ckpt.state_dict, strict=True)
+        model.default_rig = ckpt.rig
+        return model.eval(), ckpt.recipe
+    model = load(target)
+    return model, model.hub_info.config.training.recipe
+
+
+def run(args: argparse.Namespace) -> int:
+    from epfv2_zoo.bench.evaluate import evaluate_synthetic, synthetic_config_of_recipe, table
+
+    model, trained_with = load_weights(args.weights)
+    recipe = args.recipe or trained_with
+    if recipe is None:
+        raise ValueError(f"{args.weights} records no training recipe: pass --recipe")
+    data_cfg, eval_batch = synthetic_config_of_recipe(recipe)
+    evaluation = evaluate_synthetic(model, data_cfg, recipe=recipe, test_sequences=args.test_sequences,
+                                    batch_size=args.batch_size or eval_batch, progress=not args.no_progress)
+    evaluation.command = " ".join(["epfv2 evaluate", shlex.quote(args.weights)]
+                                  + (["--recipe", shlex.quote(args.recipe)] if args.recipe else [])
+                                  + ([f"--test-sequences {args.test_sequences}"] if args.test_sequences else []))
+    print(f"{args.weights} on {evaluation.dataset}:")
+    print(table(evaluation))
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(evaluation.to_dict(), indent=2) + "\n")
+        print(f"wrote {args.out}")
+    return 0
