@@ -2,8 +2,10 @@
 
 ``load(name_or_path, revision=None)`` accepts
 
-* a weight name from the records (``epfv2_zoo.hub.list_weights()``, e.g. ``"epfv2-r18"``): its Hub repo at its
-  pinned revision, each file's sha256 checked against the record. A record that is not (yet) published has no
+* a weight name from the records (``epfv2_zoo.hub.list_weights()``, e.g. ``"epfv2-small-synth"``). A ``bundled``
+  record's folder ships inside the package: it is installed into the Hugging Face cache at its pinned commit and read
+  from there like a download (offline, no training). A ``published`` record: its Hub repo at its pinned revision.
+  Either way each file's sha256 is checked against the record. A record that is not (yet) published has no
   pinned revision: ``load`` then reads the repo's ``main`` from the local Hugging Face cache only (where
   ``epfv2 demo`` / ``epfv2 publish --install`` put locally trained weights) and says so when it is not there;
 * ``"hf-hub:org/repo"`` or ``"hf-hub:org/repo@revision"`` (a branch, tag or commit; default ``main``);
@@ -33,6 +35,7 @@ fit the config, a record that is not yet trained.
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -61,8 +64,9 @@ class HubInfo:
     """Provenance of a loaded model.
 
     Attributes:
-        source: ``"folder"``, ``"hub"`` (pinned record or ``hf-hub:`` id, possibly served from the cache) or
-            ``"cache"`` (an unpublished record's local install, read with ``local_files_only``).
+        source: ``"folder"``, ``"bundled"`` (shipped in the package, read through the cache), ``"hub"`` (pinned
+            record or ``hf-hub:`` id, possibly served from the cache) or ``"cache"`` (an unpublished record's local
+            install, read with ``local_files_only``).
         name: the weight name (``config.json``'s ``name``).
         repo_id: the Hub repo (None for a folder).
         revision: the revision asked for (None for a folder).
@@ -125,7 +129,13 @@ def load(name_or_path: str | os.PathLike, revision: str | None = None, *, cache_
         raise UnknownModelError(f"{target!r} is neither an existing folder nor a weight name; for a Hub repo write "
                                 f"'hf-hub:{target}' (optionally '@<revision>')")
     record = get_record(target)
-    if record.status == "published":
+    if record.status == "bundled" and revision in (None, record.revision):
+        files, commit = _bundled_files(record, cache_dir)
+        _verify(files, record)
+        info = dict(source="bundled", repo_id=record.repo_id, revision=record.revision, commit=commit,
+                    record=record, verified=True)
+        return _build(files, info, map_location, strict)
+    if record.status in ("bundled", "published"):
         rev = revision or record.revision
         files, commit = _fetch(record.repo_id, rev, cache_dir, local_only=False)
         info = dict(source="hub", repo_id=record.repo_id, revision=rev, commit=commit, record=record)
@@ -141,6 +151,20 @@ def load(name_or_path: str | os.PathLike, revision: str | None = None, *, cache_
     info = dict(source="cache", repo_id=record.repo_id, revision=rev, commit=commit, record=record,
                 notes=[f"record status is {record.status!r}: loaded the unpinned local install at {rev!r}"])
     return _build(files, info, map_location, strict)
+
+
+def _bundled_files(record: WeightRecord, cache_dir: Any) -> tuple[dict[str, Path], str]:
+    """A bundled record's files through the HF cache (installed there from the package on first use)."""
+    from epfv2_zoo.hub.bundled import bundled_folder, install_bundled
+
+    try:
+        install_bundled(record, cache_dir)
+    except OSError as e:  # a read-only cache: the packaged folder itself, with the same hash checks
+        folder = bundled_folder(record.name)
+        warnings.warn(f"the Hugging Face cache is not writable ({e}); reading the bundled folder {folder} directly",
+                      stacklevel=3)
+        return {f: folder / f for f in REPO_FILES}, record.revision or ""
+    return _fetch(record.repo_id, record.revision, cache_dir, local_only=True)
 
 
 def _not_available_message(record: WeightRecord, rev: str, cache_dir: Any) -> str:
@@ -220,6 +244,7 @@ def _verify(files: dict[str, Path], record: WeightRecord) -> None:
 def _build(files: dict[str, Path], info: dict[str, Any], map_location: Any, strict: bool):
     from epfv2_zoo.geometry.rig import Rig
     from epfv2_zoo.models.build import build_epfv2
+    from epfv2_zoo.models.provenance import Provenance
 
     repo = RepoConfig.load(files["config.json"])
     record = info.get("record")
@@ -237,9 +262,13 @@ def _build(files: dict[str, Path], info: dict[str, Any], map_location: Any, stri
                        strict=strict)
     model.to(map_location).eval()
     model.default_rig = rig
-    model.hub_info = HubInfo(
+    hub_info = HubInfo(
         source=info["source"], name=repo.name, repo_id=info["repo_id"], revision=info["revision"],
         commit=info["commit"], folder=files["config.json"].parent,
         sha256={f: file_sha256(p) for f, p in files.items()}, verified=info.get("verified", False), config=repo,
         record=record, notes=info.get("notes", []))
+    model.hub_info = hub_info
+    where = f"{info['repo_id']}@{info['commit']}" if info["repo_id"] else str(files["config.json"].parent)
+    model.provenance = Provenance(source=info["source"], name=repo.name, weights=f"trained weights from {where}",
+                                  hub=hub_info, notes=list(hub_info.notes))
     return model

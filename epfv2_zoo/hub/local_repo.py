@@ -52,34 +52,28 @@ def repo_cache_folder(repo_id: str, cache_dir: str | Path | None = None) -> Path
     return Path(cache_dir or default_cache_dir()) / repo_folder_name(repo_id=repo_id, repo_type="model")
 
 
-def install_to_cache(folder: str | Path, repo_id: str, revision_name: str = "main",
+def install_to_cache(folder: str | Path, repo_id: str, revision_name: str | None = "main",
                      cache_dir: str | Path | None = None) -> str:
     """Install every file of ``folder`` as one commit of model repo ``repo_id`` in the HF cache.
 
     Args:
         folder: a repo folder (flat or nested; every regular file is included).
         repo_id: ``org/name``.
-        revision_name: the branch (or tag) name that will point to the commit (``refs/<revision_name>``).
+        revision_name: the branch (or tag) name that will point to the commit (``refs/<revision_name>``); None
+            writes no ref (the snapshot is then found by its commit only).
         cache_dir: the hub cache (default: huggingface_hub's, honouring ``HF_HUB_CACHE`` / ``HF_HOME``).
 
     Returns:
         The 40-hex local commit id (a valid ``revision=`` for ``hf_hub_download`` and :func:`epfv2_zoo.load`).
     """
     folder = Path(folder)
-    if not folder.is_dir():
-        raise RepoFormatError(f"{folder} is not a folder")
     if repo_id.count("/") != 1 or not all(repo_id.split("/")):
         raise ValueError(f"repo_id must be 'org/name', got {repo_id!r}")
-    if not revision_name or revision_name.startswith("/") or ".." in revision_name.split("/"):
+    if revision_name is not None and (not revision_name or revision_name.startswith("/")
+                                      or ".." in revision_name.split("/")):
         raise ValueError(f"bad revision name {revision_name!r}")
-    files = sorted(p for p in folder.rglob("*") if p.is_file() and not p.name.startswith("."))
-    if not files:
-        raise RepoFormatError(f"{folder} holds no files to install")
-    blob_ids = {}
-    for p in files:
-        rel = p.relative_to(folder).as_posix()
-        blob_ids[rel] = file_sha256(p) if p.suffix in LFS_SUFFIXES else git_blob_sha1(p.read_bytes())
-    commit = hashlib.sha1("".join(f"{name}\0{bid}\n" for name, bid in sorted(blob_ids.items())).encode()).hexdigest()
+    files, blob_ids = _folder_blobs(folder)
+    commit = _commit_of(blob_ids)
 
     storage = repo_cache_folder(repo_id, cache_dir)
     (storage / "blobs").mkdir(parents=True, exist_ok=True)
@@ -100,10 +94,34 @@ def install_to_cache(folder: str | Path, repo_id: str, revision_name: str = "mai
             pointer.symlink_to(os.path.relpath(blob, pointer.parent))
         except OSError:  # file systems without symlinks: huggingface_hub then copies too
             shutil.copyfile(blob, pointer)
-    ref = storage / "refs" / revision_name
-    ref.parent.mkdir(parents=True, exist_ok=True)
-    ref.write_text(commit)  # no trailing newline: huggingface_hub reads the file verbatim
+    if revision_name is not None:
+        ref = storage / "refs" / revision_name
+        ref.parent.mkdir(parents=True, exist_ok=True)
+        ref.write_text(commit)  # no trailing newline: huggingface_hub reads the file verbatim
     return commit
+
+
+def _folder_blobs(folder: Path) -> tuple[list[Path], dict[str, str]]:
+    """The files of ``folder`` (hidden ones skipped) and ``{relative name: Hub blob id}``."""
+    if not folder.is_dir():
+        raise RepoFormatError(f"{folder} is not a folder")
+    files = sorted(p for p in folder.rglob("*") if p.is_file() and not p.name.startswith("."))
+    if not files:
+        raise RepoFormatError(f"{folder} holds no files to install")
+    blob_ids = {}
+    for p in files:
+        rel = p.relative_to(folder).as_posix()
+        blob_ids[rel] = file_sha256(p) if p.suffix in LFS_SUFFIXES else git_blob_sha1(p.read_bytes())
+    return files, blob_ids
+
+
+def _commit_of(blob_ids: dict[str, str]) -> str:
+    return hashlib.sha1("".join(f"{name}\0{bid}\n" for name, bid in sorted(blob_ids.items())).encode()).hexdigest()
+
+
+def folder_commit(folder: str | Path) -> str:
+    """The local commit id :func:`install_to_cache` gives ``folder`` (without installing anything)."""
+    return _commit_of(_folder_blobs(Path(folder))[1])
 
 
 def cached_revisions(repo_id: str, cache_dir: str | Path | None = None) -> tuple[dict[str, str], list[str]]:

@@ -1,0 +1,53 @@
+# Facts of the weight 'epfv2-small-synth': its registry record (epfv2_zoo/hub/records.py reads it) and its model
+# card's text (epfv2_zoo/hub/model_cards/template.md). Schema: the docstring of epfv2_zoo/hub/records.py.
+name: epfv2-small-synth
+architecture: epfv2-small
+# The repo folder ships inside the package (epfv2_zoo/weights/epfv2-small-synth/): `epfv2_zoo.load` reads it
+# offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
+status: bundled
+repo_id: epfv2-zoo/epfv2-small-synth
+revision: 309cb88871faf6258e3ea5357d00fa96193574bf
+files:
+  config.json: aa8bd7eed69cbb7eea2bf71078e756c5b3b1f6913d5ec3ab7023b5fbe1be6649
+  model.safetensors: a4e9a3d19e3f4136bca9886b3d165abcc59dbe2b439489be1f45dd6b793dcded
+  rig.json: 346345a664d97a86cb5d8bb2d903fdc2a319e982df7b880d2b4949e10e519e26
+rig: synthetic_egobody3m
+training_data: 'The built-in synthetic egocentric rig (epfv2_zoo.data.synthetic: procedurally animated capsule bodies
+  rendered through the simulated EgoBody3M-like 4-camera monochrome Double Sphere headset, 64x96 px per view) - not
+  real data. Two stages, as in the paper: the test_resnet image encoder was first trained from random initialisation
+  on 2D joint heatmaps of the synthetic views (recipe synthetic_heatmap, 2000 steps), then frozen while the EPFv2
+  decoder and heads trained on 96 synthetic sequences (recipe synthetic_small, 1500 steps, 2 CPU cores).'
+datasets: []
+teacher: null
+license: apache-2.0
+license_name: null
+license_link: null
+summary: The zoo's working default, small enough to train on 2 CPU cores and to ship inside the package. EgoPoseFormer
+  v2 (architecture epfv2-small) with timm's tiny test_resnet image encoder, a C = 32 decoder (one proposal and one
+  refinement layer, causal temporal attention over 8 frames), the FK parameter head and per-joint uncertainty, fed 4
+  monochrome headset views of 64x96 and the headset pose; EgoBody3M's 26-joint body.
+intended_use: 'Trying the zoo end to end without a GPU or a download: `epfv2 demo`, `epfv2 track` on a recording of
+  the synthetic rig, streaming and ONNX export; a starting point for fine-tuning experiments on a CPU.'
+limitations: 'Trained on the synthetic rig only: it has never seen a real person or a real headset image and will
+  not work on real recordings. It was trained for one camera rig (synthetic_egobody3m at 64x96); another headset
+  needs its own rig file and fine-tuning. Its accuracy is that of a 7-minute CPU run, far from the paper''s EgoBody3M
+  numbers. Not for safety-critical use.'
+metrics:                         # measured by metrics_command; equal to config.json's (a test checks it)
+  mpjpe: 8.32859944406791
+  mpjve: 1.0958726569848194
+  pa_mpjpe: 6.6197034538668555
+  mpjpe_wrists: 16.087799340131973
+  mpjpe_shoulders: 3.126033223032082
+  mpjpe_legs: 7.574173596053763
+  mpjpe_feet: 13.455586686309701
+  nll: -6.348424378306185
+  coverage_1sigma: 0.26577524038461536
+  coverage_2sigma: 0.5609975961538461
+metrics_dataset: "the synthetic rig's test split (8 held-out subjects and motions, 32 clips of 8 frames at 64x96, data seed 0, recipe synthetic_small), headset frame"
+metrics_command: "epfv2 evaluate runs/synthetic_small/checkpoints/last.ckpt"
+reproduce:
+  - epfv2 fit --config synthetic_heatmap      # stage 1: heatmap pre-training of the encoder
+  - epfv2 fit --config synthetic_small        # stage 2: the decoder and heads, encoder frozen
+  - epfv2 evaluate runs/synthetic_small/checkpoints/last.ckpt --out runs/synthetic_small/metrics.json
+  - epfv2 publish runs/synthetic_small/checkpoints/last.ckpt --name epfv2-small-synth --repo-id epfv2-zoo/epfv2-small-synth --metrics-file runs/synthetic_small/metrics.json --out epfv2_zoo/weights/epfv2-small-synth --bundle
+  - epfv2 evaluate epfv2-small-synth          # the bundled weights, the same numbers

@@ -1,0 +1,119 @@
+"""The weights bundled inside the package: offline load through the HF cache with hash checks, and the card's numbers
+measured again from them.
+
+The card of ``epfv2-small-synth`` states its synthetic test metrics beside the blank-image probe and the mean pose;
+the test re-measures every one of them from the bundled weights with the card's own command (``epfv2 evaluate``, the
+whole 8-sequence test split: about 10 s). Tolerance: 0.05 (cm, or the metric's unit): the measurement is the same
+code on the same data, so only float32 summation order across CPUs and thread counts moves it.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+import torch
+from huggingface_hub import constants, scan_cache_dir
+
+import epfv2_zoo
+from epfv2_zoo.bench.evaluate import evaluate_synthetic, synthetic_config_of_recipe
+from epfv2_zoo.hub import HashMismatchError, RepoFormatError, get_record, load
+from epfv2_zoo.hub.bundled import WEIGHTS_DIR, bundled_folder, install_bundled
+from epfv2_zoo.hub.local_repo import file_sha256, folder_commit, repo_cache_folder
+from epfv2_zoo.hub.repo_config import RepoConfig
+
+NAME = "epfv2-small-synth"
+TOLERANCE = 0.05
+
+
+@pytest.fixture
+def empty_cache(tmp_path, monkeypatch):
+    cache = tmp_path / "hf-cache"
+    monkeypatch.setattr(constants, "HF_HUB_CACHE", str(cache))
+    monkeypatch.setattr(constants, "HF_HUB_OFFLINE", True)
+    return cache
+
+
+def test_the_package_lists_loadable_weights_at_the_top_level():
+    assert NAME in epfv2_zoo.list_models(pretrained=True)
+    assert "epfv2-small" in epfv2_zoo.list_models() and NAME not in epfv2_zoo.list_models()
+    assert epfv2_zoo.list_models(pretrained=True) == epfv2_zoo.list_weights(loadable=True)
+
+
+def test_bundled_folder_matches_its_record_and_is_small():
+    record = get_record(NAME)
+    folder = bundled_folder(NAME)
+    assert record.status == "bundled" and folder == WEIGHTS_DIR / NAME
+    assert folder_commit(folder) == record.revision
+    assert {f: file_sha256(folder / f) for f in record.files} == record.files
+    assert sum(p.stat().st_size for p in folder.iterdir()) < 3 * 2**20  # a few MB at most
+    repo = RepoConfig.load(folder / "config.json")
+    assert repo.architecture == record.architecture == "epfv2-small"
+    assert repo.metrics.values == record.metrics and repo.metrics.command == record.metrics_command
+    assert repo.training.recipe == "synthetic_small" and (folder / "config.yaml").is_file()
+    card = (folder / "README.md").read_text()
+    for key, value in repo.metrics.values.items():
+        assert f"| {key} |" in card and f"{value:.2f}" in card
+    assert "blank images" in card and "mean training pose" in card and "epfv2 fit --config synthetic_heatmap" in card
+
+
+def test_load_on_an_empty_cache_offline_goes_through_the_hub_cache(empty_cache):
+    model = load(NAME)
+    info = model.hub_info
+    assert info.source == "bundled" and info.verified and info.commit == get_record(NAME).revision
+    assert model.provenance.source == "bundled" and model.default_rig.name == "synthetic_egobody3m"
+    assert not model.training and model.cfg.name == "epfv2-small"
+    # huggingface_hub itself sees the snapshot: the same cache a download fills
+    repos = {r.repo_id: r for r in scan_cache_dir(empty_cache).repos}
+    assert {rev.commit_hash for rev in repos[get_record(NAME).repo_id].revisions} == {info.commit}
+    again = load(NAME)  # the second load reads the cache, no reinstall
+    for k, v in model.state_dict().items():
+        assert torch.equal(again.state_dict()[k], v), k
+
+
+def test_a_corrupted_cached_file_is_refused(empty_cache):
+    load(NAME)
+    blob = next(p for p in (repo_cache_folder(get_record(NAME).repo_id) / "blobs").iterdir()
+                if p.stat().st_size > 100_000)
+    blob.write_bytes(blob.read_bytes()[:-4] + b"\0\0\0\0")
+    with pytest.raises(HashMismatchError, match="model.safetensors has sha256"):
+        load(NAME)
+
+
+def test_a_package_folder_that_disagrees_with_its_record_is_refused(empty_cache, tmp_path, monkeypatch):
+    fake = tmp_path / "weights"
+    shutil.copytree(WEIGHTS_DIR, fake)
+    (fake / NAME / "README.md").write_text("edited")
+    monkeypatch.setattr("epfv2_zoo.hub.bundled.WEIGHTS_DIR", fake)
+    with pytest.raises(RepoFormatError, match="package data and its record disagree"):
+        install_bundled(get_record(NAME))
+
+
+def test_the_card_numbers_are_measured_again_from_the_bundled_weights(empty_cache):
+    model = load(NAME)
+    repo = model.hub_info.config
+    data_cfg, batch_size = synthetic_config_of_recipe(repo.training.recipe)
+    measured = evaluate_synthetic(model, data_cfg, recipe=repo.training.recipe, batch_size=batch_size, progress=False)
+    assert measured.dataset == repo.metrics.dataset
+    for key, value in repo.metrics.values.items():
+        assert measured.values[key] == pytest.approx(value, abs=TOLERANCE), key
+    for row, values in repo.metrics.baselines.items():
+        for key, value in values.items():
+            assert measured.baselines[row][key] == pytest.approx(value, abs=TOLERANCE), (row, key)
+    # what the card says the model does: clearly better than the mean pose, and better with its images than blank
+    assert measured.values["mpjpe"] < 0.6 * measured.baselines["mean training pose"]["mpjpe"]
+    assert measured.values["mpjpe"] < measured.baselines["blank images"]["mpjpe"]
+
+
+def test_evaluate_command_writes_the_publishable_metrics_file(empty_cache, tmp_path, capsys):
+    from epfv2_zoo.cli import main
+
+    out = tmp_path / "metrics.json"
+    assert main(["evaluate", NAME, "--test-sequences", "1", "--no-progress", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "| this model (its own images) |" in printed and "| mean training pose |" in printed
+    data = json.loads(out.read_text())
+    assert data["command"] == f"epfv2 evaluate {NAME} --test-sequences 1" and data["split"] == "test"
+    assert set(data["baselines"]) == {"blank images", "another clip's images", "mean training pose"}
+    assert "1 held-out subjects" in data["dataset"] and not any(k.endswith("_expected") for k in data["values"])
