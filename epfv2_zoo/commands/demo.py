@@ -1,37 +1,48 @@
-"""``epfv2 demo``: the main job, end to end on the built-in synthetic rig.
+"""``epfv2 demo``: the main job, end to end on the built-in synthetic rig, in well under a minute on 2 CPU cores.
 
-1. Get the weights of ``--name`` (default ``epfv2-r18``) through :func:`epfv2_zoo.load`, exactly as a user would from
-   the Hub. Where the Hub is out of reach and nothing is cached (as on an offline machine), train the model with the
-   synthetic recipe (bounded in time, with a progress bar), publish the checkpoint into a local Hub-layout repo
-   (the Hugging Face cache), and load it back by name.
-2. Stream a held-out synthetic test sequence frame by frame through ``model.stream(rig)`` (the KV-cache tracker).
-3. Print MPJPE / MPJVE / PA-MPJPE / per-part errors (cm, headset frame) and the per-frame latency.
-4. Write the visualisations: a summary PNG (every view with 2D overlays, the 3D skeleton, uncertainty) and a GIF.
+1. Load the bundled weights (``epfv2-small-synth``, shipped inside the package) through :func:`epfv2_zoo.load`:
+   offline, sha256-checked, the same code path as a Hub download. No training.
+2. Stream held-out sequences of that model's synthetic test split frame by frame through ``model.stream()`` (the
+   KV-cache tracker; ``--sequences``, default 4).
+3. Print MPJPE / MPJVE / PA-MPJPE / per part (cm, headset frame) beside the two floors the numbers must be read
+   against: the same model fed blank images (what it gets from the headset trajectory alone) and the mean
+   training pose (no input at all); then the per-frame latency.
+4. Write ``demo.png`` (every view with 2D overlays, the 3D skeleton, uncertainty) and ``demo.gif`` of the first
+   sequence, and ``report.json``.
 
-A second run finds the weights in the cache and skips training.
+``--train`` (opt-in) first trains a paper-sized model (``--name``, default ``epfv2-r18``) with its synthetic recipe
+for a bounded time, publishes it into the local Hugging Face cache and loads it back by name. On a CPU that shows the
+training and publishing pipeline, not a useful model: a few minutes give the ResNet-18 fewer than a hundred
+optimiser steps, and it stays near the mean-pose baseline (the command says so before it starts).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
 
-
-REPO_ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_RECIPES = {"epfv2-r18": "synthetic_r18.yaml", "epfv2-mnv4s": "synthetic_mnv4s.yaml"}
+#: The weights the demo runs by default (bundled inside the package).
+DEFAULT_WEIGHTS = "epfv2-small-synth"
+#: What ``--train`` trains by default, and the synthetic recipe of each trainable record.
+DEFAULT_TRAIN = "epfv2-r18"
+TRAIN_RECIPES = {"epfv2-r18": "synthetic_r18", "epfv2-mnv4s": "synthetic_mnv4s"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--name", default="epfv2-r18", help="weight name to load (default: epfv2-r18)")
+    parser.add_argument("--name", default=None,
+                        help=f"weights to run (default {DEFAULT_WEIGHTS}, bundled; with --train: the record to train, "
+                             f"default {DEFAULT_TRAIN})")
     parser.add_argument("--out", default="demo_outputs", help="folder for the report, PNG and GIF")
-    parser.add_argument("--train-minutes", type=float, default=4.0,
-                        help="wall-clock bound of the fallback training when no weights are available (default 4)")
-    parser.add_argument("--train-steps", type=int, default=300, help="step bound of the fallback training")
-    parser.add_argument("--retrain", action="store_true", help="train and publish even if weights are cached")
-    parser.add_argument("--frames", type=int, default=90, help="frames of the held-out sequence to stream")
-    parser.add_argument("--gif-frames", type=int, default=30, help="frames in the GIF (evenly spaced)")
+    parser.add_argument("--sequences", type=int, default=4,
+                        help="held-out test sequences of the model's recipe to stream (default 4)")
+    parser.add_argument("--gif-frames", type=int, default=30, help="frames in the GIF, evenly spaced (default 30)")
+    parser.add_argument("--train", action="store_true",
+                        help="train a paper-sized model first (bounded; on a CPU it stays near the mean pose)")
+    parser.add_argument("--train-minutes", type=float, default=4.0, help="--train: wall-clock bound (default 4)")
+    parser.add_argument("--train-steps", type=int, default=300, help="--train: step bound (default 300)")
 
 
 def _train_and_publish(name: str, minutes: float, steps: int, out: Path) -> None:
@@ -39,23 +50,28 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path) -> None
     from epfv2_zoo.cli import main as cli_main
     from epfv2_zoo.hub import get_record, install_to_cache, publish_checkpoint
 
-    recipe = REPO_ROOT / "recipes" / DEFAULT_RECIPES.get(name, "synthetic_r18.yaml")
-    if not recipe.is_file():
-        raise SystemExit(f"the synthetic recipe {recipe} is missing (run the demo from a clone of the repository)")
+    if name not in TRAIN_RECIPES:
+        raise ValueError(f"--train trains one of {sorted(TRAIN_RECIPES)}, not {name!r}; the bundled "
+                         f"{DEFAULT_WEIGHTS} has its own two-stage recipes (its model card lists the commands)")
+    recipe = TRAIN_RECIPES[name]
     root = out / "train"
     hh, mm = divmod(max(int(minutes * 60), 60), 3600)
     max_time = f"00:{hh:02d}:{mm // 60:02d}:{mm % 60:02d}"
-    print(f"[demo] training {name} with {recipe.relative_to(REPO_ROOT)} for at most {steps} steps / {max_time} "
-          "(the Hub is unreachable and nothing is cached)")
-    cli_main(["fit", "--config", str(recipe), "--trainer.max_steps", str(steps), "--trainer.max_time", max_time,
-              "--trainer.default_root_dir", str(root), "--trainer.val_check_interval", str(steps),
-              f"--trainer.callbacks.dirpath={root / 'checkpoints'}",
-              "--data.init_args.config.train_sequences", "8"])
+    print(f"[demo] --train: {name} with recipe {recipe}, at most {steps} steps / {max_time} (dd:hh:mm:ss).\n"
+          f"[demo] What to expect on a CPU: fewer than a hundred optimiser steps, a model still near the mean-pose "
+          f"baseline. This shows the pipeline (train, publish, load by name, stream), not a useful model; the model "
+          f"that learns on a CPU is the bundled {DEFAULT_WEIGHTS} (run `epfv2 demo` without --train).")
+    code = cli_main(["fit", "--config", recipe, "--trainer.max_steps", str(steps), "--trainer.max_time", max_time,
+                     "--trainer.default_root_dir", str(root), "--trainer.val_check_interval", str(steps),
+                     f"--trainer.callbacks.dirpath={root / 'checkpoints'}",
+                     "--data.init_args.config.train_sequences", "8"])
+    if code:
+        raise RuntimeError(f"training {name} failed (exit status {code})")
     ckpt = root / "checkpoints" / "last.ckpt"
     if not ckpt.is_file():
         found = sorted(root.rglob("*.ckpt"), key=lambda p: p.stat().st_mtime)
         if not found:
-            raise SystemExit(f"training wrote no checkpoint under {root}")
+            raise RuntimeError(f"training wrote no checkpoint under {root}")
         ckpt = found[-1]
     record = get_record(name)
     folder = publish_checkpoint(ckpt, out / "published" / name, name, repo_id=record.repo_id,
@@ -65,75 +81,103 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path) -> None
           f"{record.repo_id}@{commit[:12]}")
 
 
-def _load_or_train(args: argparse.Namespace, out: Path):
-    from epfv2_zoo.hub import HubUnreachableError, NotYetTrainedError, load
+def _held_out_sequences(model, count: int):
+    """``(the model's recipe data config, the first ``count`` sequences of its synthetic test split)``."""
+    from epfv2_zoo.bench.evaluate import synthetic_config_of_recipe
+    from epfv2_zoo.data.synthetic import SyntheticEgoDataset
 
-    if not args.retrain:
-        try:
-            model = load(args.name)
-            print(f"[demo] loaded {args.name} from {model.hub_info.source} ({model.hub_info.repo_id})")
-            return model
-        except (NotYetTrainedError, HubUnreachableError) as err:
-            print(f"[demo] {type(err).__name__}: {str(err).splitlines()[0][:200]}")
-    _train_and_publish(args.name, args.train_minutes, args.train_steps, out)
-    model = load(args.name)
-    print(f"[demo] loaded {args.name} back by name from the local cache ({model.hub_info.repo_id})")
-    return model
+    cfg, _ = synthetic_config_of_recipe(model.hub_info.config.training.recipe or TRAIN_RECIPES[DEFAULT_TRAIN])
+    if not 1 <= count <= cfg.test_sequences:
+        raise ValueError(f"--sequences must be in [1, {cfg.test_sequences}] (the test split's size), got {count}")
+    test = SyntheticEgoDataset(cfg, "test")
+    return cfg, [test.sequence(i) for i in range(count)]
 
 
-def _held_out_sequence(model, frames: int):
-    """Sequence 0 of the synthetic test split, rendered at the model's input size with its rig."""
-    from epfv2_zoo.data.synthetic import SyntheticConfig, SyntheticEgoDataset
+def _stream(model, seqs, blank: bool = False):
+    """Every frame of every sequence through a tracker (reset per sequence), with real or blank images (every pixel
+    set to the sequence's mean); ``(joints_headset (1, T_total, J, 3), outputs of the first sequence, seconds)``."""
+    import torch
 
-    cfg = SyntheticConfig(image_size=tuple(model.cfg.image_size), clip_len=1, stride=1, sequence_length=frames,
-                          train_sequences=0, val_sequences=0, test_sequences=1, unlabeled_sequences=0,
-                          shifted_sequences=0, headset_b_train_sequences=0, headset_b_test_sequences=0,
-                          channels=model.cfg.backbone.in_chans)
-    return SyntheticEgoDataset(cfg, "test").sequence(0)
+    from epfv2_zoo.models.epfv2 import EPFv2Output
+
+    joints, seconds, first = [], [], None
+    for seq in seqs:
+        images = seq.images.mean().expand_as(seq.images) if blank else seq.images
+        tracker = model.stream(seq.rig)
+        frames = []
+        for t in range(images.shape[1]):
+            start = time.perf_counter()
+            frames.append(tracker.step(images[:, t], seq.world_from_headset[:, t]))
+            seconds.append(time.perf_counter() - start)
+        if first is None:
+            first = EPFv2Output(**{k: (torch.stack([getattr(f, k) for f in frames], dim=1)
+                                       if getattr(frames[0], k) is not None else None) for k in frames[0].__dict__})
+        joints.append(torch.stack([f.joints_headset for f in frames], dim=1))
+    return torch.cat(joints, dim=1), first, seconds
+
+
+def _scores(pred, gt, valid, groups) -> dict:
+    from epfv2_zoo.metrics.functional import mpjpe, mpjve, pa_mpjpe, per_part_mpjpe
+
+    return {"mpjpe_cm": 100 * float(mpjpe(pred, gt, valid)), "mpjve_cm": 100 * float(mpjve(pred, gt, valid)),
+            "pa_mpjpe_cm": 100 * float(pa_mpjpe(pred, gt, valid)),
+            "per_part_mpjpe_cm": {k: 100 * float(v) for k, v in per_part_mpjpe(pred, gt, groups, valid).items()}}
+
+
+def _row(name: str, s: dict, parts: list[str]) -> str:
+    pa = f"{s['pa_mpjpe_cm']:9.2f}" if "pa_mpjpe_cm" in s else f"{'-':>9}"
+    return (f"  {name:<28}{s['mpjpe_cm']:7.2f}{s['mpjve_cm']:7.2f}{pa}"
+            + "".join(f"{s['per_part_mpjpe_cm'][p]:10.2f}" for p in parts))
 
 
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from epfv2_zoo.metrics.functional import mpjpe, mpjve, pa_mpjpe, per_part_mpjpe
-    from epfv2_zoo.models.epfv2 import EPFv2Output
+    from epfv2_zoo.data.synthetic import SyntheticEgoDataset
+    from epfv2_zoo.hub import load
+    from epfv2_zoo.train.baseline import mean_training_pose
     from epfv2_zoo.viz import render_sequence, save_figure, summary_panel
     from epfv2_zoo.viz.io import predictions_from_model
 
     t_start = time.perf_counter()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    model = _load_or_train(args, out)
-    seq = _held_out_sequence(model, args.frames)
-    rig = model.default_rig
-    tracker = model.stream(seq.rig)
-    frames, latencies = [], []
-    for t in range(seq.num_frames):
-        start = time.perf_counter()
-        frames.append(tracker.step(seq.images[:, t], seq.world_from_headset[:, t]))
-        latencies.append(time.perf_counter() - start)
-    stacked = EPFv2Output(**{k: (torch.stack([getattr(f, k) for f in frames], dim=1)
-                                 if getattr(frames[0], k) is not None else None) for k in frames[0].__dict__})
-    pred, gt, valid = stacked.joints_headset, seq.joints_headset, seq.joint_valid
+    name = args.name or (DEFAULT_TRAIN if args.train else DEFAULT_WEIGHTS)
+    if args.train:
+        _train_and_publish(name, args.train_minutes, args.train_steps, out)
+    model = load(name)
+    info = model.hub_info
+    print(f"[demo] loaded {name} ({info.source}, {info.repo_id}@{(info.commit or '')[:12]}, sha256 "
+          f"{'verified' if info.verified else 'not pinned'})")
+    data_cfg, seqs = _held_out_sequences(model, args.sequences)
+    pred, first, seconds = _stream(model, seqs)
+    blank, _, _ = _stream(model, seqs, blank=True)
+    gt = torch.cat([s.joints_headset for s in seqs], dim=1)
+    valid = torch.cat([s.joint_valid for s in seqs], dim=1)
+    mean_pose = mean_training_pose(SyntheticEgoDataset(data_cfg, "train"))  # labels only: nothing is rendered
     groups = dict(model.skeleton.part_groups)
-    report = {
-        "model": args.name, "rig": rig.name, "frames": seq.num_frames,
-        "mpjpe_cm": 100 * float(mpjpe(pred, gt, valid)), "mpjve_cm": 100 * float(mpjve(pred, gt, valid)),
-        "pa_mpjpe_cm": 100 * float(pa_mpjpe(pred, gt, valid)),
-        "per_part_mpjpe_cm": {k: 100 * float(v) for k, v in per_part_mpjpe(pred, gt, groups, valid).items()},
-        "latency_ms_median": 1000 * sorted(latencies[1:] or latencies)[len(latencies[1:] or latencies) // 2],
-        "threads": torch.get_num_threads(),
-    }
-    print(f"\n[demo] streamed {seq.num_frames} frames of a held-out synthetic sequence ({rig.name}, "
-          f"{model.cfg.num_views} views of {model.cfg.image_size[0]}x{model.cfg.image_size[1]})")
-    print(f"  MPJPE    {report['mpjpe_cm']:6.2f} cm     MPJVE {report['mpjve_cm']:5.2f} cm/frame     "
-          f"PA-MPJPE {report['pa_mpjpe_cm']:6.2f} cm")
-    print("  per part " + "  ".join(f"{k} {v:.2f}" for k, v in report["per_part_mpjpe_cm"].items()) + " (cm)")
-    print(f"  latency  {report['latency_ms_median']:.1f} ms per frame (median, eager fp32, CPU, "
+    rows = {name: _scores(pred, gt, valid, groups),
+            "  with blank images": _scores(blank, gt, valid, groups),
+            "mean training pose": _scores(mean_pose.expand_as(gt), gt, valid, groups)}
+    del rows["mean training pose"]["pa_mpjpe_cm"]  # a constant pose: its PA-MPJPE says nothing
+    parts = list(groups)
+    latency = sorted(seconds[1:])
+    frames = gt.shape[1]
+    report = {"model": name, "rig": model.default_rig.name, "sequences": len(seqs), "frames": frames, **rows[name],
+              "baselines": {"blank images": rows["  with blank images"], "mean training pose": rows["mean training pose"]},
+              "latency_ms_median": 1000 * latency[len(latency) // 2], "threads": torch.get_num_threads()}
+    print(f"\n[demo] streamed {len(seqs)} held-out synthetic sequences, {frames} frames ({model.default_rig.name}, "
+          f"{model.cfg.num_views} views of {model.cfg.image_size[0]}x{model.cfg.image_size[1]}); cm, headset frame")
+    print(f"  {'':<28}{'MPJPE':>7}{'MPJVE':>7}{'PA-MPJPE':>9}" + "".join(f"{p:>10}" for p in parts))
+    for row_name, values in rows.items():
+        print(_row(row_name, values, parts))
+    print("  (blank images: every pixel set to the sequence's mean, headset poses kept; mean training pose: no input)")
+    print(f"  latency {report['latency_ms_median']:.1f} ms per frame (median, eager fp32, CPU, "
           f"{report['threads']} threads)")
-    preds = predictions_from_model(seq, stacked, model.cfg.skeleton)
+    seq = seqs[0]
+    preds = predictions_from_model(seq, first, model.cfg.skeleton)
     mid = seq.num_frames // 2
-    png = save_figure(summary_panel(preds.frame(mid), title=f"{args.name}, frame {mid}"), out / "demo.png")
+    png = save_figure(summary_panel(preds.frame(mid), title=f"{name}, frame {mid}"), out / "demo.png")
     step = max(seq.num_frames // max(args.gif_frames, 1), 1)
     gif = render_sequence([preds.frame(t) for t in range(0, seq.num_frames, step)], out / "demo.gif", fps=10)
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
