@@ -1,6 +1,14 @@
-"""Write synthetic sequences in the real EgoBody3M on-disk layout, so the EgoBody3M loader reads them unchanged.
+"""Write synthetic sequences to disk: in the real EgoBody3M layout (the EgoBody3M loader reads them unchanged), or in
+the zoo's frame layout of a user's own recording (what ``epfv2 track`` reads).
 
-Layout (as :mod:`epfv2_zoo.data.egobody3m` reads it; keys from ``../shared/reference/datasets.md``)::
+Frame layout (``layout="frames"``; :mod:`epfv2_zoo.tracking.recording`)::
+
+    <out>/<seq_id>/NNNN_cam{k}.jpg         8-bit JPEG per view and frame
+    <out>/<seq_id>/poses.json              {"NNNN": world_from_headset 4x4 in metres} (epfv2_zoo.tracking.poses)
+    <out>/rig.json                         the exact synthetic rig
+
+EgoBody3M layout (``layout="egobody3m"``, as :mod:`epfv2_zoo.data.egobody3m` reads it; keys from
+``../shared/reference/datasets.md``)::
 
     <out>/<seq_id>/frameNNNN_cam{k}.jpg    8-bit JPEG (quality 95), one per view, monochrome for 1-channel rigs
     <out>/<seq_id>/frameNNNN.json          frame_index, world_from_headset_xf_cm, annotation_level,
@@ -51,6 +59,8 @@ OFFICIAL_KEYS = ("train", "validation", "test")
 JPEG_QUALITY = 95
 RIG_FILE = "rig.json"
 SPLITS_FILE = "splits.json"
+POSES_FILE = "poses.json"
+LAYOUTS = ("egobody3m", "frames")
 
 
 def egobody3m_sequence_id(split: str, index: int, seed: int) -> str:
@@ -124,6 +134,25 @@ def write_sequence(batch: EgoBatch, seq_dir: str | Path, quality: int = JPEG_QUA
     return written
 
 
+def write_frames_sequence(batch: EgoBatch, seq_dir: str | Path, quality: int = JPEG_QUALITY,
+                          on_frame: Callable[[int], None] | None = None) -> list[Path]:
+    """Write a B = 1 batch in the frame layout: ``NNNN_cam{k}.jpg`` and ``poses.json`` (module docstring)."""
+    seq_dir = Path(seq_dir)
+    seq_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    poses = {}
+    for t in range(batch.images.shape[1]):
+        for k in range(batch.num_views):
+            path = seq_dir / f"{t:04d}_cam{k}.jpg"
+            write_image(path, batch.images[0, t, k], quality=quality)
+            written.append(path)
+        poses[f"{t:04d}"] = batch.world_from_headset[0, t].double().tolist()
+        if on_frame is not None:
+            on_frame(t)
+    (seq_dir / POSES_FILE).write_text(json.dumps(poses, indent=1) + "\n")
+    return [*written, seq_dir / POSES_FILE]
+
+
 def write_rig(path: str | Path, rig: Rig) -> Path:
     """Write ``rig`` to ``path``; an existing different rig there is an error (one folder, one rig)."""
     path = Path(path)
@@ -164,7 +193,7 @@ def update_splits_file(path: str | Path, official_split: str, sequence_ids: list
 
 @dataclass(frozen=True)
 class ExportResult:
-    """What :func:`export_egobody3m` wrote: the sequence ids (folders under ``root``), the rig and splits files."""
+    """What :func:`export_synthetic` wrote: the sequence ids (folders under ``root``), the rig and splits files."""
 
     root: Path
     sequence_ids: list[str]
@@ -172,14 +201,16 @@ class ExportResult:
     splits_file: Path
 
 
-def export_egobody3m(cfg: SyntheticConfig, split: str, out_dir: str | Path, quality: int = JPEG_QUALITY,
-                     progress: bool = True) -> ExportResult:
-    """Render every sequence of ``split`` under ``cfg`` and write it in the EgoBody3M layout to ``out_dir``.
+def export_synthetic(cfg: SyntheticConfig, split: str, out_dir: str | Path, *, layout: str = "egobody3m",
+                     quality: int = JPEG_QUALITY, progress: bool = True) -> ExportResult:
+    """Render every sequence of ``split`` under ``cfg`` and write it in ``layout`` to ``out_dir``.
 
     Each sequence is ``cfg.sequence_length`` frames at ``cfg.image_size`` on the split's rig; pixels are those
     of :meth:`SyntheticEgoDataset.sequence` (8-bit quantised, then JPEG-compressed). ``progress``: a tqdm bar
-    over frames on stderr.
+    over frames on stderr. The splits file is written in both layouts.
     """
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout must be one of {list(LAYOUTS)}, got {layout!r}")
     if split not in OFFICIAL_SPLIT:
         raise ValueError(f"split {split!r} cannot be exported: exportable splits are {list(OFFICIAL_SPLIT)} "
                          "('unlabeled' has no labels to write)")
@@ -196,12 +227,13 @@ def export_egobody3m(cfg: SyntheticConfig, split: str, out_dir: str | Path, qual
             bar.set_postfix_str(f"rendering {seq_id}")
             batch = dataset.sequence(i)
             bar.set_postfix_str(f"writing {seq_id}")
-            write_sequence(batch, out / seq_id, quality=quality, on_frame=lambda _t: bar.update(1))
+            write = write_sequence if layout == "egobody3m" else write_frames_sequence
+            write(batch, out / seq_id, quality=quality, on_frame=lambda _t: bar.update(1))
     finally:
         bar.close()
     splits_file = update_splits_file(out / SPLITS_FILE, OFFICIAL_SPLIT[split], ids)
     return ExportResult(root=out, sequence_ids=ids, rig_file=rig_file, splits_file=splits_file)
 
 
-__all__ = ["ExportResult", "OFFICIAL_SPLIT", "egobody3m_sequence_id", "export_egobody3m", "frame_records",
-           "update_splits_file", "write_rig", "write_sequence"]
+__all__ = ["ExportResult", "LAYOUTS", "OFFICIAL_SPLIT", "egobody3m_sequence_id", "export_synthetic", "frame_records",
+           "update_splits_file", "write_frames_sequence", "write_rig", "write_sequence"]
