@@ -14,7 +14,7 @@ fit and test call (e.g. another architecture or image size; see the README for t
 ``--scratch-lr`` gives the from-scratch runs their own learning rate (a fine-tuning rate would handicap them).
 
 Run: ``.venv/bin/python benchmarks/finetune_headset_b.py --init-from runs/published/synthetic_r18 [--steps 150]``, or
-with ``--recipe recipes/synthetic_finetune_headset_b_small.yaml`` for the CPU-sized model.
+with ``--recipe synthetic_finetune_headset_b_small`` for the CPU-sized model.
 Prints one table (cm, headset frame) and writes every run and the table to ``--out`` as JSON.
 """
 

@@ -12,7 +12,6 @@ import yaml
 from epfv2_zoo.recipes import RECIPES_DIR
 
 REPO = Path(__file__).resolve().parents[1]
-SIZE = {"image_size": [64, 96], "backbone__image_size": [64, 96]}
 
 
 def _benchmark():
@@ -34,7 +33,7 @@ def test_micro_finetune_benchmark(tmp_path):
     from epfv2_zoo.hub import publish_model
     from epfv2_zoo.models.registry import create_model
 
-    base = publish_model(create_model("epfv2-tiny", num_views=4, decoder__window=8, **SIZE), default_rig((64, 96)),
+    base = publish_model(create_model("epfv2-small"), default_rig((64, 96)),
                          tmp_path / "base", "test-base", training_data="random weights (test)").path
     out = tmp_path / "results.json"
     _benchmark().main(["--init-from", str(base), "--steps", "2", "--seeds", "0", "1", "--scratch-lr", "0.002",

@@ -36,8 +36,8 @@ FAST_DEV_RUN = {
     "synthetic_finetune_headset_b": ("smoke_data", {**SIZE, "num_views": 3},
                                      ["INIT", "--data.init_args.train_split", "headset_b_train",
                                       "--data.init_args.val_split", "headset_b_test"]),
-    "synthetic_finetune_headset_b_small": ("smoke_data", {**SIZE, "num_views": 3},
-                                           ["INIT_TINY", "--data.init_args.train_split", "headset_b_train",
+    "synthetic_finetune_headset_b_small": ("smoke_data", {"num_views": 3},  # from the bundled epfv2-small-synth
+                                           ["--data.init_args.train_split", "headset_b_train",
                                             "--data.init_args.val_split", "headset_b_test"]),
     "finetune_new_headset": ("smoke_data", {**SIZE, "num_views": 4}, ["INIT", "--trainer.precision", "32-true"]),
 }
@@ -111,8 +111,6 @@ def _run(name: str, spec, published, tmp_path, request=None):
     for item in extra:
         if item == "TEACHER":
             args += ["--model.init_args.teacher", published["teacher"]]
-        elif item == "INIT_TINY":
-            args += ["--model.init_args.init_from", published["teacher"]]
         elif item == "INIT":
             args += ["--model.init_args.init_from", published["r18"]]
         elif item == "ENCODER":

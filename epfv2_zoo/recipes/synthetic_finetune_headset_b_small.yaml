@@ -1,11 +1,13 @@
-# Fine-tuning recipes/synthetic_small.yaml's model on the synthetic 3-camera headset-B: Kannala-Brandt cameras placed
+# Fine-tuning the synthetic_small model (by default the bundled epfv2-small-synth) on the synthetic 3-camera headset-B: Kannala-Brandt cameras placed
 # differently from the default rig's 4 Double Sphere cameras, and a device worn differently on the head (2 cm lower,
 # 2.5 cm further forward, tilted 8 degrees down: HEADSET_B_MOUNT). The CPU-sized counterpart of
-# recipes/synthetic_finetune_headset_b.yaml (same budget and data, the small model at 64x96). The camera embeddings
-# and the V*C -> C fusion are adapted to 3 views (epfv2_zoo/models/adapt.py). Start from the published small model:
-#   epfv2 fit  --config recipes/synthetic_small.yaml
-#   epfv2 publish runs/synthetic_small/checkpoints/last.ckpt --name synthetic-small --out runs/published/synthetic_small
-#   epfv2 fit  --config recipes/synthetic_finetune_headset_b_small.yaml
+# synthetic_finetune_headset_b (same budget and data, the small model at 64x96). The camera embeddings and the
+# V*C -> C fusion are adapted to 3 views (epfv2_zoo/models/adapt.py). It starts from the bundled weights:
+#   epfv2 fit  --config synthetic_finetune_headset_b_small
+# or from your own run of synthetic_small, published as a folder:
+#   epfv2 publish runs/synthetic_small/checkpoints/last.ckpt --name synthetic-small --repo-id local/synthetic-small \
+#       --out runs/published/synthetic_small
+#   epfv2 fit  --config synthetic_finetune_headset_b_small --model.init_args.init_from runs/published/synthetic_small
 seed_everything: 0
 trainer:
   max_steps: 150                   # a short fine-tuning budget
@@ -27,14 +29,11 @@ trainer:
 model:
   class_path: epfv2_zoo.train.supervised.EPFv2Supervised
   init_args:
-    arch: epfv2-tiny
-    init_from: runs/published/synthetic_small   # the starting weights (name, hf-hub:org/repo@rev or folder); null = from scratch
+    arch: epfv2-small              # the architecture of init_from
+    init_from: epfv2-small-synth   # the starting weights (name, hf-hub:org/repo@rev or folder); null = from scratch
     freeze_backbone: false         # true keeps the image encoder fixed (little data)
     overrides:
       num_views: 3                 # headset-B's camera count
-      image_size: [64, 96]
-      backbone__image_size: [64, 96]
-      decoder__window: 8           # as in synthetic_small
     recipe: synthetic_finetune_headset_b_small
     metric_units: cm
     schedule:                      # the starting model finished Eq. 12's schedules (w_d = 0, uncertainty attached):
