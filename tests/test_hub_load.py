@@ -176,7 +176,7 @@ def test_unknown_name(tmp_path):
 def test_nothing_cached_offline(tmp_path):
     with pytest.raises(HubUnreachableError) as e:
         load("hf-hub:nobody/nothing", cache_dir=tmp_path)
-    for hint in ("HF_ENDPOINT", "huggingface-cli download", "local folder", "epfv2 demo"):
+    for hint in ("HF_ENDPOINT", "hf download", "local folder", "epfv2 demo"):
         assert hint in str(e.value)
 
 

@@ -9,9 +9,10 @@ from __future__ import annotations
 #: The ways to get weights on a machine without Hub access, appended to "not reachable" messages.
 OFFLINE_HELP = (
     "Ways forward: set HF_ENDPOINT to a reachable mirror of the Hub (e.g. a self-hosted one); or pre-populate the "
-    "cache on a connected machine with `huggingface-cli download <repo_id> --revision <rev>` and copy the cache "
+    "cache on a connected machine with `hf download <repo_id> --revision <rev>` and copy the cache "
     "(HF_HUB_CACHE) here; or pass a local folder in the repo layout (config.json, model.safetensors, rig.json) to "
-    "`epfv2_zoo.load`; or train and publish a model locally with `epfv2 demo`."
+    "`epfv2_zoo.load`; or train and publish a model locally (`epfv2 demo --train`). The bundled weights "
+    "(`epfv2_zoo.list_models(pretrained=True)`) need none of this."
 )
 
 

@@ -17,11 +17,11 @@ It returns the network in eval mode with two attributes: ``model.default_rig`` (
 came from, the resolved commit, their sha256, whether they were verified against a pinned record, the parsed
 ``config.json`` with metrics and license). Weights load strictly from safetensors (never pickle).
 
-Offline use and mirrors (all downloads go through ``huggingface_hub.hf_hub_download`` and its cache):
+Offline use and mirrors (all downloads go through one ``huggingface_hub.snapshot_download`` and its cache):
 
 * ``HF_HUB_OFFLINE=1``: no network at all; files come from the cache (``HF_HUB_CACHE``, else ``HF_HOME/hub``,
   else ``~/.cache/huggingface/hub``, or ``cache_dir=``). Fill the cache on a connected machine with
-  ``huggingface-cli download epfv2-zoo/epfv2-r18 --revision <sha>`` and copy it over, or install a folder with
+  ``hf download epfv2-zoo/epfv2-r18 --revision <sha>`` and copy it over, or install a folder with
   :func:`epfv2_zoo.hub.install_to_cache`.
 * ``HF_ENDPOINT=https://hf-mirror.example.org``: a self-hosted Hub mirror (any server speaking the Hub's file API,
   e.g. ``olah``); pinned revisions and sha256 checks work the same.
@@ -52,7 +52,7 @@ from epfv2_zoo.hub.errors import (
     UnknownModelError,
 )
 from epfv2_zoo.hub.local_repo import cached_revisions, file_sha256
-from epfv2_zoo.hub.records import REPO_FILES, WeightRecord, get_record, load_records
+from epfv2_zoo.hub.records import REPO_FILES, WeightRecord, get_record, list_weights, load_records
 from epfv2_zoo.hub.repo_config import RepoConfig, inference_config
 from epfv2_zoo.hub.weights import load_state_checked, read_weights
 
@@ -177,10 +177,10 @@ def _not_available_message(record: WeightRecord, rev: str, cache_dir: Any) -> st
     else:
         head = f"{record.name!r} is a local-only model (never pushed to the Hub)"
     return (f"{head}, and no local install of {record.repo_id}@{rev} is in the cache ({where}). Train it with its "
-            "recipe (`epfv2 fit --config recipes/...`) and publish it locally with `epfv2 publish CHECKPOINT --name "
-            f"{record.name} --repo-id {record.repo_id} --install`, or run `epfv2 demo`, which trains a small model "
-            f"and publishes it locally. Available now without training: `epfv2_zoo.create_model({record.architecture!r})`"
-            " (random weights).")
+            "recipe (`epfv2 fit --config ...`) and publish it locally with `epfv2 publish CHECKPOINT --name "
+            f"{record.name} --repo-id {record.repo_id} --install`, or run `epfv2 demo --train`. Available now: the "
+            f"bundled weights {list_weights(loadable=True)} (`epfv2_zoo.load(NAME)`), and "
+            f"`epfv2_zoo.create_model({record.architecture!r})` (random weights).")
 
 
 def _check_repo_id(repo_id: str, target: str) -> None:
@@ -189,45 +189,58 @@ def _check_repo_id(repo_id: str, target: str) -> None:
 
 
 def _fetch(repo_id: str, revision: str, cache_dir: Any, local_only: bool) -> tuple[dict[str, Path], str]:
-    """Download (or find in the cache) every repo file at one commit; ``({file: path}, commit)``."""
-    from huggingface_hub import constants, hf_hub_download
+    """Download (or find in the cache) the repo files at one commit in ONE ``snapshot_download`` (``allow_patterns``:
+    the repo files and nothing else); ``({file: path}, commit)``. Revision resolution, ETags and the cache are
+    huggingface_hub's."""
+    from huggingface_hub import constants, snapshot_download
     from huggingface_hub import errors as hf_errors
 
     offline = local_only or (constants.is_offline_mode() if hasattr(constants, "is_offline_mode")
                              else constants.HF_HUB_OFFLINE)
-    paths: dict[str, Path] = {}
-    rev = revision
-    for fname in REPO_FILES:
-        try:
-            p = Path(hf_hub_download(repo_id, fname, revision=rev, cache_dir=cache_dir, local_files_only=local_only))
-        except hf_errors.LocalEntryNotFoundError as e:
-            refs, snaps = cached_revisions(repo_id, cache_dir)
-            if fname != REPO_FILES[0]:
-                raise RepoFormatError(f"{repo_id}@{rev}: {fname} is missing from the cached snapshot") from e
-            if (refs or snaps) and rev not in refs and rev not in snaps:
-                raise RevisionNotFoundError(
-                    f"revision {revision!r} of {repo_id} is not in the local cache (cached branches/tags: "
-                    f"{sorted(refs) or 'none'}; cached commits: {snaps}). "
-                    + ("Offline mode is on, so the Hub was not asked." if offline else "")) from None
-            if offline:
-                raise HubUnreachableError(
-                    f"{repo_id}@{revision}: offline mode (HF_HUB_OFFLINE=1 or a local-only record) and the files are "
-                    f"not in the cache {cache_dir or constants.HF_HUB_CACHE}. {OFFLINE_HELP}") from None
+    try:
+        folder = Path(snapshot_download(repo_id, revision=revision, cache_dir=cache_dir, local_files_only=local_only,
+                                        allow_patterns=list(REPO_FILES)))
+    except hf_errors.LocalEntryNotFoundError as e:
+        refs, snaps = cached_revisions(repo_id, cache_dir)
+        if (refs or snaps) and revision not in refs and revision not in snaps:
+            raise RevisionNotFoundError(
+                f"revision {revision!r} of {repo_id} is not in the local cache (cached branches/tags: "
+                f"{sorted(refs) or 'none'}; cached commits: {snaps}). "
+                + ("Offline mode is on, so the Hub was not asked." if offline else "")) from None
+        if offline:
             raise HubUnreachableError(
-                f"could not reach the Hub at {constants.ENDPOINT} for {repo_id}@{revision} and the files are not in "
-                f"the cache {cache_dir or constants.HF_HUB_CACHE} ({e.__cause__ or e}). {OFFLINE_HELP}") from None
-        except hf_errors.RevisionNotFoundError:
-            raise RevisionNotFoundError(f"revision {revision!r} does not exist in {repo_id} on {constants.ENDPOINT}; "
-                                        "pass an existing branch, tag or commit sha") from None
-        except hf_errors.RepositoryNotFoundError:
-            raise UnknownModelError(f"the Hub at {constants.ENDPOINT} has no repo {repo_id!r} (or it is private: log in"
-                                    " with `huggingface-cli login` / HF_TOKEN)") from None
-        except hf_errors.EntryNotFoundError:
-            raise RepoFormatError(f"{repo_id}@{revision} has no {fname}: not an epfv2_zoo repo "
-                                  f"(expected {', '.join(REPO_FILES)})") from None
-        paths[fname] = p
-        rev = p.parent.name  # every later file from the very commit config.json came from
-    return paths, rev
+                f"{repo_id}@{revision}: offline mode (HF_HUB_OFFLINE=1 or a local-only record) and the files are not "
+                f"in the cache {cache_dir or constants.HF_HUB_CACHE}. {OFFLINE_HELP}") from None
+        raise HubUnreachableError(
+            f"could not reach the Hub at {constants.ENDPOINT} for {repo_id}@{revision} and the files are not in the "
+            f"cache {cache_dir or constants.HF_HUB_CACHE} ({e.__cause__ or e}). {OFFLINE_HELP}") from None
+    except hf_errors.RevisionNotFoundError:
+        raise RevisionNotFoundError(f"revision {revision!r} does not exist in {repo_id} on {constants.ENDPOINT}; "
+                                    "pass an existing branch, tag or commit sha") from None
+    except hf_errors.RepositoryNotFoundError:
+        if revision != "main" and _serves_main(repo_id):
+            # some mirrors (olah) answer "repo not found" for a revision they do not have
+            raise RevisionNotFoundError(f"revision {revision!r} does not exist in {repo_id} on {constants.ENDPOINT} "
+                                        "(its main branch does); pass an existing branch, tag or commit sha") from None
+        raise UnknownModelError(f"the Hub at {constants.ENDPOINT} has no repo {repo_id!r} (or it is private: log in "
+                                "with `hf auth login` / HF_TOKEN)") from None
+    missing = [f for f in REPO_FILES if not (folder / f).is_file()]
+    if missing:
+        raise RepoFormatError(f"{repo_id}@{revision} has no {', '.join(missing)}: not an epfv2_zoo repo "
+                              f"(expected {', '.join(REPO_FILES)})")
+    return {f: folder / f for f in REPO_FILES}, folder.name
+
+
+def _serves_main(repo_id: str) -> bool:
+    """Whether the endpoint serves ``config.json`` of ``repo_id`` at ``main`` (metadata only, nothing downloaded)."""
+    from huggingface_hub import get_hf_file_metadata, hf_hub_url
+    from huggingface_hub import errors as hf_errors
+
+    try:
+        get_hf_file_metadata(hf_hub_url(repo_id, REPO_FILES[0], revision="main"))
+        return True
+    except (hf_errors.HfHubHTTPError, OSError, ValueError):
+        return False
 
 
 def _verify(files: dict[str, Path], record: WeightRecord) -> None:
@@ -238,7 +251,7 @@ def _verify(files: dict[str, Path], record: WeightRecord) -> None:
             raise HashMismatchError(
                 f"{record.name}: {fname} has sha256 {got}, but the record pins {expected} (revision "
                 f"{record.revision}). The cached file {path} is corrupt or was replaced: delete it (or run "
-                "`huggingface-cli delete-cache`) and load again; if the mismatch persists, the record is stale.")
+                f"`hf cache rm model/{record.repo_id}`) and load again; if the mismatch persists, the record is stale.")
 
 
 def _build(files: dict[str, Path], info: dict[str, Any], map_location: Any, strict: bool):
