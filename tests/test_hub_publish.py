@@ -78,15 +78,15 @@ def test_publish_with_metrics_install_and_push(checkpoint, tmp_path, fake_remote
         assert torch.equal(loaded.state_dict()[name], p), name
 
 
-def test_checkpoint_metrics_get_the_recipe_as_provenance(checkpoint, tmp_path, tiny_model_and_rig, write_checkpoint):
+def test_checkpoint_validation_metrics_never_reach_the_card(checkpoint, tmp_path, tiny_model_and_rig,
+                                                            write_checkpoint):
     from epfv2_zoo.hub import publish_checkpoint
 
     _, model = checkpoint
     _, rig = tiny_model_and_rig()
-    ckpt = write_checkpoint(tmp_path / "m.ckpt", model, rig, metrics={"mpjpe": 9.5})
+    ckpt = write_checkpoint(tmp_path / "m.ckpt", model, rig, metrics={"val/mpjpe": 9.5})
     folder = publish_checkpoint(ckpt, tmp_path / "o", "x", training_data="t")
-    m = folder.config.metrics
-    assert m.values == {"mpjpe": 9.5} and "--config tiny" in m.command and "recipe tiny" in m.dataset
+    assert folder.config.metrics.values == {} and "Not yet measured" in (folder.path / "README.md").read_text()
 
 
 def test_dinov3_teacher_gives_the_student_dinov3_terms(checkpoint, tmp_path):

@@ -202,8 +202,9 @@ def publish_checkpoint(checkpoint: str | Path, out_dir: str | Path, name: str, *
                        run_config: str | None = None) -> PublishedFolder:
     """Write the repo folder of a training checkpoint (the student only; see :func:`read_checkpoint`).
 
-    ``metrics`` (e.g. from ``--metrics-file``) replace the checkpoint's; ``rig`` replaces its rig (required when
-    the checkpoint has none). Other arguments: :func:`publish_model`.
+    ``metrics`` (e.g. ``epfv2 evaluate --out``'s file) go on the card; the checkpoint's own metrics (the run's last
+    validation) never do. ``rig`` replaces its rig (required when the checkpoint has none). Other arguments:
+    :func:`publish_model`.
     """
     from epfv2_zoo.hub.repo_config import inference_config
     from epfv2_zoo.models.build import build_epfv2
@@ -215,12 +216,9 @@ def publish_checkpoint(checkpoint: str | Path, out_dir: str | Path, name: str, *
     model = build_epfv2(inference_config(ckpt.model_config))
     load_state_checked(model, ckpt.state_dict, str(checkpoint))
     model.cfg = ckpt.model_config  # keep the training-time config (e.g. pretrained=True) as provenance
-    values = metrics if metrics is not None else ckpt.metrics
-    if metrics is None and values and ckpt.recipe and not (metrics_dataset or metrics_command):
-        # the checkpoint's metrics are the training run's final validation
-        metrics_dataset = f"the validation split of recipe {ckpt.recipe}"
-        metrics_command = f"epfv2 fit --config {ckpt.recipe}  # validation at the end of training"
-    return publish_model(model, rig, out_dir, name, values, metrics_dataset=metrics_dataset,
+    # The checkpoint's own metrics are the run's last validation: not what a card reports (the test split, measured
+    # by a command that can be run again: `epfv2 evaluate`, passed here as ``metrics``).
+    return publish_model(model, rig, out_dir, name, metrics, metrics_dataset=metrics_dataset,
                          metrics_command=metrics_command, training_data=training_data, recipe=ckpt.recipe,
                          teacher=teacher, repo_id=repo_id, bundle=bundle,
                          run_config=run_config if run_config is not None else ckpt.run_config)

@@ -36,6 +36,8 @@ def metric_unit(metric_id: str, units: str = "cm") -> str:
         return "fraction"
     if metric_id == "nll":
         return "nats"
+    if metric_id.endswith("_px"):
+        return "px"
     raise ValueError(f"unknown metric id {metric_id!r}")
 
 

@@ -23,6 +23,7 @@ from torch import nn
 from epfv2_zoo.data.batch import EgoBatch
 from epfv2_zoo.losses import EPFv2LossConfig, epfv2_loss
 from epfv2_zoo.metrics import PoseMetrics
+from epfv2_zoo.metrics.reprojection import ProposalReprojectionError
 from epfv2_zoo.models.build import build_epfv2
 from epfv2_zoo.models.registry import get_config
 from epfv2_zoo.train.config import LossScheduleConfig, OptimConfig
@@ -137,6 +138,7 @@ class EPFv2Supervised(L.LightningModule):
                                                       uncertainty=self.model.cfg.heads.uncertainty)
         self.test_metrics = PoseMetrics.from_skeleton(self.model.skeleton, units=metric_units, pa_mpjpe=True,
                                                        uncertainty=self.model.cfg.heads.uncertainty)
+        self.val_proposal_2d, self.test_proposal_2d = ProposalReprojectionError(), ProposalReprojectionError()
         self.last_metrics: dict[str, float] = {}
 
     @staticmethod
@@ -209,21 +211,28 @@ class EPFv2Supervised(L.LightningModule):
         self.log("train/detach", alpha, batch_size=batch.batch_size)
         return loss
 
-    def _evaluate(self, batch: EgoBatch, metrics: PoseMetrics) -> None:
+    def _evaluate(self, batch: EgoBatch, metrics: PoseMetrics, proposal_2d: ProposalReprojectionError) -> None:
         self.model.uncertainty_detach = 1.0
         out = self.model(batch)
         metrics.update(out.joints_headset, batch.joints_headset, batch.joint_valid, batch.frame_valid,
                        chol=out.cholesky)
+        if batch.joints_2d is not None and batch.visibility is not None:
+            proposal_2d.update(out.proposal_2d, out.proposal_2d_valid, batch.joints_2d, batch.visibility,
+                               batch.joint_valid, batch.frame_valid)
 
     def validation_step(self, batch: EgoBatch, batch_idx: int) -> None:
-        self._evaluate(batch, self.val_metrics)
+        self._evaluate(batch, self.val_metrics, self.val_proposal_2d)
 
     def test_step(self, batch: EgoBatch, batch_idx: int) -> None:
-        self._evaluate(batch, self.test_metrics)
+        self._evaluate(batch, self.test_metrics, self.test_proposal_2d)
 
     def _log_metrics(self, metrics: PoseMetrics, prefix: str) -> None:
         values = {f"{prefix}/{k}": float(v) for k, v in metrics.compute().items()}
         metrics.reset()
+        proposal_2d = self.val_proposal_2d if prefix == "val" else self.test_proposal_2d
+        if proposal_2d.has_data:  # labels with 2D joints (synthetic rig, EgoBody3M)
+            values[f"{prefix}/proposal_2d_error_px"] = float(proposal_2d.compute())
+        proposal_2d.reset()
         if self.trainer.sanity_checking:  # the untrained model's numbers must not reach checkpoints or cards
             return
         self.log_dict(values, prog_bar=False, sync_dist=False)
