@@ -24,10 +24,10 @@ import argparse
 import json
 from pathlib import Path
 
-RECIPE = str(Path(__file__).resolve().parents[1] / "recipes" / "synthetic_finetune_headset_b.yaml")
+RECIPE = "synthetic_finetune_headset_b"  # a packaged recipe (epfv2_zoo/recipes)
 KEYS = ("mpjpe", "mpjve", "pa_mpjpe", "mpjpe/wrists", "mpjpe/legs", "mpjpe/feet")
-QUIET = ["--trainer.logger", "false", "--trainer.enable_progress_bar", "false",
-         "--trainer.enable_model_summary", "false"]
+#: Each run shows Lightning's progress bar (a run takes minutes); no logs or model summary per run.
+QUIET = ["--trainer.logger", "false", "--trainer.enable_model_summary", "false"]
 
 
 def _init(init_from: str | None) -> list[str]:
@@ -39,7 +39,7 @@ def _test(recipe: str, init_from: str | None, ckpt: str | None, root: Path, extr
     from epfv2_zoo.train.cli import lightning_cli
 
     args = ["test", "--config", recipe, *QUIET, "--trainer.limit_test_batches", "null",
-            f"--trainer.callbacks.dirpath={root / 'ckpt'}", *_init(init_from), *extra]
+            "--trainer.default_root_dir", str(root), *_init(init_from), *extra]
     if ckpt:
         args += ["--ckpt_path", ckpt]
     metrics = lightning_cli(args).trainer.callback_metrics
@@ -50,9 +50,9 @@ def _fit(recipe: str, init_from: str | None, steps: int, seed: int, root: Path, 
     from epfv2_zoo.train.cli import lightning_cli
 
     lightning_cli(["fit", "--config", recipe, *QUIET, "--seed_everything", str(seed), "--trainer.max_steps", str(steps),
-                   "--trainer.default_root_dir", str(root), f"--trainer.callbacks.dirpath={root / 'ckpt'}",
+                   "--trainer.default_root_dir", str(root),
                    "--trainer.val_check_interval", str(steps), *_init(init_from), *extra])
-    return str(root / "ckpt" / "last.ckpt")
+    return str(root / "checkpoints" / "last.ckpt")  # RunCheckpoint: <default_root_dir>/checkpoints
 
 
 def table(rows: dict[str, list[dict[str, float]]]) -> str:

@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> None:
 
     trainer = L.Trainer(max_steps=args.steps, max_epochs=-1, val_check_interval=args.every,
                         check_val_every_n_epoch=None, gradient_clip_val=1.0, callbacks=[Report()], accelerator="cpu",
-                        devices=1, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                        devices=1, logger=False, enable_checkpointing=False, enable_progress_bar=True,
                         enable_model_summary=False, num_sanity_val_steps=0)
     trainer.fit(module, datamodule=SyntheticDataModule(config=data, batch_size=2))
 

@@ -120,10 +120,10 @@ def test_image_reliance_scores_a_checkpoint(tmp_path):
     from epfv2_zoo.cli import main
 
     recipe, data = str(RECIPES_DIR / "synthetic_tiny.yaml"), str(REPO / "tests" / "fixtures" / "smoke_data.yaml")
-    main(["fit", "--config", recipe, "--data", data, "--trainer.max_steps", "3", "--trainer.val_check_interval", "3",
+    assert main(["fit", "--config", recipe, "--data", data, "--trainer.max_steps", "3", "--trainer.val_check_interval", "3",
           "--trainer.limit_val_batches", "1", "--trainer.check_val_every_n_epoch", "null",
           "--trainer.default_root_dir", str(tmp_path), "--trainer.logger", "false",
-          "--trainer.enable_progress_bar", "false"])
+          "--trainer.enable_progress_bar", "false"]) == 0
     (ckpt,) = (tmp_path / "checkpoints").glob("*.ckpt")  # Lightning's default checkpoint callback
     module = _benchmark("image_reliance")
     fresh = module.main(["--config", recipe, "--data", data])

@@ -51,11 +51,11 @@ def test_micro_finetune_benchmark(tmp_path):
     for runs in record["runs"].values():
         for r in runs:
             assert all(v == v and 0 < v < 1e4 for v in r.values())  # finite cm values
-    assert "± " in record["table"] and (tmp_path / "r" / "seed1" / "scratch" / "ckpt" / "last.ckpt").exists()
+    assert "± " in record["table"] and (tmp_path / "r" / "seed1" / "scratch" / "checkpoints" / "last.ckpt").exists()
     import torch
 
     def lr(kind: str, seed: int) -> float:
-        ckpt = torch.load(tmp_path / "r" / f"seed{seed}" / kind / "ckpt" / "last.ckpt", map_location="cpu",
+        ckpt = torch.load(tmp_path / "r" / f"seed{seed}" / kind / "checkpoints" / "last.ckpt", map_location="cpu",
                           weights_only=False)
         assert ckpt["global_step"] == 2  # --steps wins over the recipe's max_steps
         assert ckpt["hyper_parameters"]["freeze_backbone"] == (kind == "ft")  # scratch always trains its backbone

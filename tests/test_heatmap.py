@@ -187,21 +187,20 @@ def test_backbone_config_mismatch_raises(checkpoint):
 
 
 # ------------------------------------------------------------------------------------------------ recipe via the CLI
-def test_synthetic_recipe_fast_dev_run(tmp_path, monkeypatch):
+def test_synthetic_recipe_fast_dev_run(tmp_path):
     from epfv2_zoo.cli import main
 
     recipe = RECIPES / "synthetic_heatmap.yaml"
-    monkeypatch.chdir(tmp_path)  # the recipe's relative checkpoint folder (runs/...) lands here, not in the repo
     rc = main(["fit", "--config", str(recipe), "--trainer.fast_dev_run", "true",
-               "--trainer.default_root_dir", str(tmp_path),
+               "--trainer.default_root_dir", str(tmp_path / "run"),
                "--model.init_args.overrides", '{"image_size": [64, 80], "backbone__image_size": [64, 80]}',
                "--model.init_args.heatmap_size", "[16, 20]", "--model.init_args.head_channels", "16",
                "--data.init_args.config.image_size", "[64, 80]", "--data.init_args.config.sequence_length", "2",
                "--data.init_args.config.train_sequences", "1", "--data.init_args.config.val_sequences", "1",
                "--data.init_args.config.test_sequences", "0", "--data.init_args.batch_size", "2"])
     assert rc == 0
-    ckpt = tmp_path / "runs" / "synthetic_heatmap" / "checkpoints" / "last.ckpt"
-    # fast_dev_run still writes the recipe's last.ckpt (save_last); it loads strictly into epfv2-tiny.
+    ckpt = tmp_path / "run" / "checkpoints" / "last.ckpt"
+    # fast_dev_run still writes last.ckpt (save_last) under default_root_dir; it loads strictly into epfv2-tiny.
     assert load_pretrained_encoder(create_model("epfv2-tiny"), ckpt).prefix == "backbone."
 
 

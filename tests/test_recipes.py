@@ -88,12 +88,12 @@ def heatmap_encoder(tmp_path_factory):
     """A heatmap pre-training checkpoint of epfv2-tiny at 64x96 from recipes/synthetic_heatmap.yaml (one step): the
     first stage of the two-stage synthetic_small recipe."""
     root = tmp_path_factory.mktemp("heatmap")
-    main(["fit", "--config", str(RECIPES_DIR / "synthetic_heatmap.yaml"), "--trainer.fast_dev_run", "true",
-          "--trainer.default_root_dir", str(root), f"--trainer.callbacks.dirpath={root / 'checkpoints'}",
+    assert main(["fit", "--config", str(RECIPES_DIR / "synthetic_heatmap.yaml"), "--trainer.fast_dev_run", "true",
+          "--trainer.default_root_dir", str(root),
           "--trainer.logger", "false", "--trainer.enable_progress_bar", "false", "--model.init_args.head_channels", "16",
           "--data.init_args.config.sequence_length", "2", "--data.init_args.config.train_sequences", "1",
           "--data.init_args.config.val_sequences", "1", "--data.init_args.config.test_sequences", "0",
-          "--data.init_args.batch_size", "2"])
+          "--data.init_args.batch_size", "2"]) == 0
     return str(root / "checkpoints" / "last.ckpt")
 
 
@@ -106,8 +106,6 @@ def _run(name: str, spec, published, tmp_path, request=None):
             "--model.init_args.overrides", json.dumps(overrides), "--trainer.fast_dev_run", "true",
             "--trainer.default_root_dir", str(tmp_path), "--trainer.logger", "false",
             "--trainer.enable_progress_bar", "false", "--trainer.accelerator", "cpu"]
-    if "ModelCheckpoint" in path.read_text():  # keep the recipe's fixed checkpoint folder out of the repository
-        args.append(f"--trainer.callbacks.dirpath={tmp_path / 'checkpoints'}")
     for item in extra:
         if item == "TEACHER":
             args += ["--model.init_args.teacher", published["teacher"]]
@@ -117,7 +115,7 @@ def _run(name: str, spec, published, tmp_path, request=None):
             args += ["--model.init_args.encoder_from", request.getfixturevalue("heatmap_encoder")]
         else:
             args.append(item)
-    main(args)
+    assert main(args) == 0
 
 
 @pytest.mark.parametrize("name", sorted(FAST_DEV_RUN))

@@ -19,8 +19,8 @@ TINY = str(RECIPES_DIR / "synthetic_tiny.yaml")
 
 
 def fit(tmp_path: Path, *extra: str, config: str = TINY) -> None:
-    main(["fit", "--config", config, "--data", SMOKE_DATA, "--trainer.default_root_dir", str(tmp_path),
-          "--trainer.enable_progress_bar", "false", "--trainer.logger", "false", *extra])
+    assert main(["fit", "--config", config, "--data", SMOKE_DATA, "--trainer.default_root_dir", str(tmp_path),
+          "--trainer.enable_progress_bar", "false", "--trainer.logger", "false", *extra]) == 0
 
 
 def last_checkpoint(root: Path) -> Path:

@@ -19,8 +19,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from epfv2_zoo.metrics.report import BASELINE_ROWS, report_ids
 
 SYNTHETIC_DATAMODULE = "epfv2_zoo.train.data.SyntheticDataModule"
@@ -57,10 +55,9 @@ class Evaluation:
 def synthetic_config_of_recipe(recipe: str | Path) -> tuple[Any, int]:
     """``(SyntheticConfig, eval batch size)`` of a recipe (name or file) that trains on the synthetic rig."""
     from epfv2_zoo.data.synthetic import SyntheticConfig
-    from epfv2_zoo.recipes import resolve_recipe
+    from epfv2_zoo.recipes import load_recipe
 
-    path = Path(resolve_recipe(str(recipe)))
-    data = (yaml.safe_load(path.read_text()) or {}).get("data") or {}
+    data = load_recipe(str(recipe)).get("data") or {}
     if data.get("class_path") != SYNTHETIC_DATAMODULE:
         raise ValueError(f"recipe {recipe} does not train on the synthetic rig (its data is "
                          f"{data.get('class_path')!r}); evaluate it with `epfv2 test --config {recipe}`")

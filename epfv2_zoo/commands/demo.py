@@ -63,7 +63,6 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path) -> None
           f"that learns on a CPU is the bundled {DEFAULT_WEIGHTS} (run `epfv2 demo` without --train).")
     code = cli_main(["fit", "--config", recipe, "--trainer.max_steps", str(steps), "--trainer.max_time", max_time,
                      "--trainer.default_root_dir", str(root), "--trainer.val_check_interval", str(steps),
-                     f"--trainer.callbacks.dirpath={root / 'checkpoints'}",
                      "--data.init_args.config.train_sequences", "8"])
     if code:
         raise RuntimeError(f"training {name} failed (exit status {code})")

@@ -1,30 +1,14 @@
 # The single-frame EPFv2 variant on Ego4View-Syn (supplementary, Table "Comparison on Ego4View-Syn"): no temporal
 # attention, the query from an MLP over pooled image features (no headset pose exists), 1 + 2 decoder layers,
 # 4 RGB fisheye views (front-left, front-right, back-left, back-right), 16 joints; metrics in millimetres.
-#   epfv2 fit --config recipes/ego4view_r18_sf.yaml
-seed_everything: 0
-trainer:
-  max_steps: 40000
-  accelerator: auto
-  devices: 1
-  precision: bf16-mixed
-  gradient_clip_val: 1.0
-  val_check_interval: 5000
-  check_val_every_n_epoch: null
-  log_every_n_steps: 50
-  default_root_dir: runs/ego4view_r18_sf
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: runs/ego4view_r18_sf/checkpoints   # fixed folder, so `--ckpt_path last` and the docs find it
-        save_last: true
-        every_n_train_steps: 2000
+#   epfv2 fit --config ego4view_r18_sf
+base:                              # merged first (epfv2_zoo/recipes/__init__.py)
+  - base/trainer_gpu
 model:
   class_path: epfv2_zoo.train.supervised.EPFv2Supervised
   init_args:
     arch: epfv2-r18-sf             # image query, temporal off, 1 + 2 layers, kpt head, 16 joints, RGB
     overrides: {}
-    recipe: ego4view_r18_sf
     metric_units: mm               # Ego4View reports MPJPE / PA-MPJPE in mm
     loss:
       lambda_pos: 1.0

@@ -1,25 +1,10 @@
 # ALS student (ResNet-18) on EgoBody3M (Sec. 3.3): labeled EgoBody3M clips plus an unlabeled folder of frames from the
 # same headset (the paper: EGO-ITW-70M, private), a frozen DINOv3-L teacher, uncertainty distillation.
-# For tens of millions of frames use the offline mode instead (recipes/synthetic_pseudo_label.yaml shows it):
+# For tens of millions of frames use the offline mode instead (synthetic_pseudo_label shows it):
 # `epfv2 predict` with the teacher writes pseudo-label shards, and the student reads them.
-#   epfv2 fit --config recipes/egobody3m_als_r18.yaml
-seed_everything: 0
-trainer:
-  max_steps: 40000
-  accelerator: auto
-  devices: 1
-  precision: bf16-mixed
-  gradient_clip_val: 1.0
-  val_check_interval: 5000
-  check_val_every_n_epoch: null
-  log_every_n_steps: 50
-  default_root_dir: runs/egobody3m_als_r18
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: runs/egobody3m_als_r18/checkpoints   # fixed folder, so `--ckpt_path last` and the docs find it
-        save_last: true
-        every_n_train_steps: 2000
+#   epfv2 fit --config egobody3m_als_r18
+base:                              # merged first (epfv2_zoo/recipes/__init__.py)
+  - base/trainer_gpu
 model:
   class_path: epfv2_zoo.train.als.EPFv2ALS
   init_args:
@@ -27,7 +12,6 @@ model:
     lambda_1: 0.5                  # the paper's weights
     lambda_2: 0.1
     arch: epfv2-r18
-    recipe: egobody3m_als_r18
     metric_units: cm
     optim:
       lr: 0.001

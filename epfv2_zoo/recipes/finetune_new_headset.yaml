@@ -1,22 +1,12 @@
 # Fine-tune a published EPFv2 on your own headset: your camera rig (any count of cameras, any of the supported camera
 # models), your calibration, your recordings in the EgoBody3M layout (<seq>/frameNNNN_cam{k}.jpg + frameNNNN.json).
 # Write the rig by hand (epfv2_zoo/geometry/example_rig.yaml) or fit it (`epfv2 calibrate`), then:
-#   epfv2 fit --config recipes/finetune_new_headset.yaml --model.init_args.overrides '{"num_views": 3}'
-seed_everything: 0
+#   epfv2 fit --config finetune_new_headset --model.init_args.overrides '{"num_views": 3}'
+base:                              # merged first (epfv2_zoo/recipes/__init__.py)
+  - base/trainer_gpu
 trainer:
-  max_steps: 5000
-  accelerator: auto
-  devices: 1
-  precision: bf16-mixed
-  gradient_clip_val: 1.0
+  max_steps: 5000                  # fine-tuning budget
   val_check_interval: 1000
-  check_val_every_n_epoch: null
-  default_root_dir: runs/finetune_new_headset
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: runs/finetune_new_headset/checkpoints   # fixed folder, so `--ckpt_path last` and the docs find it
-        save_last: true
 model:
   class_path: epfv2_zoo.train.supervised.EPFv2Supervised
   init_args:
@@ -25,7 +15,6 @@ model:
     freeze_backbone: false         # true: train only the decoder and heads (little data)
     overrides:
       num_views: 4                 # your headset's camera count (embeddings and view fusion are adapted)
-    recipe: finetune_new_headset
     schedule:                      # the starting model finished Eq. 12's schedules (w_d = 0, uncertainty attached):
       w_d_start: 0.0               # continue there; restarting them (w_d 1 -> 0, detached -> attached) scored worse
       w_d_end: 0.0                 # on headset-B's validation split (README, "Fine-tune on your own headset")

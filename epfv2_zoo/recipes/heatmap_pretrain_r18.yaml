@@ -16,17 +16,17 @@ trainer:
   gradient_clip_val: 1.0           # global gradient-norm clipping
   log_every_n_steps: 50
   check_val_every_n_epoch: 1       # validate after every epoch
-  default_root_dir: runs/heatmap_pretrain_r18
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+  logger: true                     # Lightning's default logger: TensorBoard (tensorboard is a dependency)
+  callbacks:                       # epoch-based, unlike base/trainer_gpu: its own list (the checkpoint last)
+    - class_path: epfv2_zoo.train.callbacks.LearningRate
       init_args:
-        dirpath: runs/heatmap_pretrain_r18/checkpoints  # fixed folder (not under the logger's version_N)
+        logging_interval: step
+    - class_path: epfv2_zoo.train.callbacks.Throughput
+    - class_path: epfv2_zoo.train.callbacks.RunCheckpoint   # <default_root_dir>/checkpoints
+      init_args:
         monitor: val/error_2d_px   # mean 2D error (px) of the heatmap argmax over visible joints
         mode: min
         save_last: true            # last.ckpt: what encoder_from usually points at
-    - class_path: lightning.pytorch.callbacks.LearningRateMonitor
-      init_args:
-        logging_interval: step
 model:
   class_path: epfv2_zoo.train.heatmap.HeatmapPretrain
   init_args:
@@ -39,7 +39,6 @@ model:
     invisible_weight: 0.0          # joints outside a view (or unlabeled): zero target with zero weight (masked)
     joints: null                   # null: all 26 joints; or a list of joint indices
     head_channels: 256             # width of the deconvolution head (SimpleBaseline)
-    recipe: heatmap_pretrain_r18
     optim:
       lr: 0.001                    # AdamW learning rate (EPFv1)
       weight_decay: 0.005          # EPFv1 heatmap stage (pose stage: 5e-4); not applied to norms, biases

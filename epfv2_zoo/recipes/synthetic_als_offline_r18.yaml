@@ -2,22 +2,12 @@
 # the pseudo-labels written by recipes/synthetic_pseudo_label.yaml; no teacher in memory.
 #   L_semi = L_l + lambda_1 L_u(strongly augmented x_u, stored y_u) + lambda_2 MSE(u_student, stored u_teacher)
 # epfv2 fit --config recipes/synthetic_als_offline_r18.yaml
-seed_everything: 0                 # one seed for weights, data order and augmentation
+base:                              # merged first (epfv2_zoo/recipes/__init__.py)
+  - base/trainer_gpu
 trainer:
   max_steps: 20000                 # optimiser steps
-  accelerator: auto
-  devices: 1
   precision: 32-true               # "bf16-mixed" for bf16 autocast
-  gradient_clip_val: 1.0           # global gradient-norm clipping
-  log_every_n_steps: 50
   val_check_interval: 1000         # validate every N training steps
-  check_val_every_n_epoch: null    # (so val_check_interval counts steps across epochs)
-  default_root_dir: runs/synthetic_als_offline_r18
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: runs/synthetic_als_offline_r18/checkpoints  # a fixed folder (not lightning_logs/version_N)
-        save_last: true            # .../checkpoints/last.ckpt: what epfv2 publish reads (no teacher inside)
 model:
   class_path: epfv2_zoo.train.pseudo_labels.EPFv2OfflineALS
   init_args:
@@ -29,7 +19,6 @@ model:
     lambda_2: 0.1                  # weight of the uncertainty distillation (paper); 0 = "w/o L_uncertainty"
     distill_representation: raw    # Eq. 13 on the raw 6-vectors (teacher and student share the head) or log_cholesky
     augment_seed: 0                # seed of the student's strong augmentation
-    recipe: synthetic_als_offline_r18
     optim:
       lr: 0.001                    # AdamW learning rate
       weight_decay: 0.0005         # not applied to norms, biases, embeddings

@@ -1,29 +1,16 @@
 # The auto-labeling system (Sec. 3.3, online mode) on the synthetic rig: a frozen teacher labels the unlabeled pool
 # (weakly augmented view), the ResNet-18 student learns from labeled clips plus the teacher's pseudo-labels on the
 # strongly augmented view, with uncertainty distillation.
-#   epfv2 fit --config recipes/synthetic_teacher_r50.yaml           # 1. the teacher
+#   epfv2 fit --config synthetic_teacher_r50           # 1. the teacher
 #   epfv2 publish runs/synthetic_teacher_r50/checkpoints/last.ckpt --name teacher --repo-id local/teacher --out runs/teacher
-#   epfv2 fit --config recipes/synthetic_als_r18.yaml --model.init_args.teacher runs/teacher   # 2. the student
-seed_everything: 0
+#   epfv2 fit --config synthetic_als_r18 --model.init_args.teacher runs/teacher   # 2. the student
+base:                              # merged first (epfv2_zoo/recipes/__init__.py)
+  - base/trainer_cpu
 trainer:
-  max_steps: 400                   # same budget as recipes/synthetic_r18.yaml (the supervised baseline)
+  max_steps: 400                   # same budget as synthetic_r18 (the supervised baseline)
   max_time: "00:00:30:00"
-  accelerator: cpu
-  devices: 1
-  precision: 32-true
-  gradient_clip_val: 1.0
-  log_every_n_steps: 10
   val_check_interval: 200
-  check_val_every_n_epoch: null
   limit_val_batches: 8
-  deterministic: true
-  default_root_dir: runs/synthetic_als_r18
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: runs/synthetic_als_r18/checkpoints   # fixed folder, so `--ckpt_path last` and the docs find it
-        save_last: true
-        every_n_train_steps: 100
 model:
   class_path: epfv2_zoo.train.als.EPFv2ALS
   init_args:
@@ -36,7 +23,6 @@ model:
     overrides:
       image_size: [96, 128]
       backbone__image_size: [96, 128]
-    recipe: synthetic_als_r18
     metric_units: cm
     optim:
       lr: 0.001

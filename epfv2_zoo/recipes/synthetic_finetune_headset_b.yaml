@@ -2,26 +2,15 @@
 # (the EgoBody3M-like default has 4 Double Sphere cameras) and sits differently on the head (HEADSET_B_MOUNT). The
 # camera embeddings and the V*C -> C fusion of every cross-attention layer are adapted to the new view count
 # (epfv2_zoo/models/adapt.py); everything else carries over. The settings are those chosen for the small model
-# (recipes/synthetic_finetune_headset_b_small.yaml); they have not been measured with the ResNet-18.
-#   epfv2 fit --config recipes/synthetic_finetune_headset_b.yaml --model.init_args.init_from epfv2-r18
-seed_everything: 0
+# (synthetic_finetune_headset_b_small); they have not been measured with the ResNet-18.
+#   epfv2 fit --config synthetic_finetune_headset_b --model.init_args.init_from epfv2-r18
+base:                              # merged first (epfv2_zoo/recipes/__init__.py)
+  - base/trainer_cpu
 trainer:
   max_steps: 150                   # a short fine-tuning budget
   max_time: "00:00:15:00"
-  accelerator: cpu
-  devices: 1
-  gradient_clip_val: 1.0
-  log_every_n_steps: 10
   val_check_interval: 150
-  check_val_every_n_epoch: null
   limit_val_batches: 8
-  deterministic: true
-  default_root_dir: runs/synthetic_finetune_headset_b
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: runs/synthetic_finetune_headset_b/checkpoints   # fixed folder, so `--ckpt_path last` and the docs find it
-        save_last: true
 model:
   class_path: epfv2_zoo.train.supervised.EPFv2Supervised
   init_args:
@@ -32,7 +21,6 @@ model:
       num_views: 3                 # headset-B's camera count
       image_size: [96, 128]
       backbone__image_size: [96, 128]
-    recipe: synthetic_finetune_headset_b
     metric_units: cm
     schedule:                      # the starting model finished Eq. 12's schedules (w_d = 0, uncertainty attached):
       w_d_start: 0.0               # continue there; restarting them (w_d 1 -> 0, detached -> attached) scored worse

@@ -8,24 +8,13 @@
 #   epfv2 publish runs/synthetic_small/checkpoints/last.ckpt --name synthetic-small --repo-id local/synthetic-small \
 #       --out runs/published/synthetic_small
 #   epfv2 fit  --config synthetic_finetune_headset_b_small --model.init_args.init_from runs/published/synthetic_small
-seed_everything: 0
+base:                              # merged first (epfv2_zoo/recipes/__init__.py)
+  - base/trainer_cpu
 trainer:
   max_steps: 150                   # a short fine-tuning budget
   max_time: "00:00:15:00"
-  accelerator: cpu
-  devices: 1
-  gradient_clip_val: 1.0
-  log_every_n_steps: 10
   val_check_interval: 150
-  check_val_every_n_epoch: null
   limit_val_batches: 8
-  deterministic: true
-  default_root_dir: runs/synthetic_finetune_headset_b_small
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: runs/synthetic_finetune_headset_b_small/checkpoints   # fixed folder, so `--ckpt_path last` and the docs find it
-        save_last: true
 model:
   class_path: epfv2_zoo.train.supervised.EPFv2Supervised
   init_args:
@@ -34,7 +23,6 @@ model:
     freeze_backbone: false         # true keeps the image encoder fixed (little data)
     overrides:
       num_views: 3                 # headset-B's camera count
-    recipe: synthetic_finetune_headset_b_small
     metric_units: cm
     schedule:                      # the starting model finished Eq. 12's schedules (w_d = 0, uncertainty attached):
       w_d_start: 0.0               # continue there; restarting them (w_d 1 -> 0, detached -> attached) scored worse

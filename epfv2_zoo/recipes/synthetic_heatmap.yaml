@@ -1,27 +1,15 @@
 # Encoder heatmap pre-training (EgoPoseFormer v1's first stage) on the built-in synthetic rig, sized for
-# recipes/synthetic_small.yaml: timm's tiny test_resnet (the epfv2-tiny backbone), 4 views of 64x96, 26 joint
+# synthetic_small: timm's tiny test_resnet (the epfv2-tiny backbone), 4 views of 64x96, 26 joint
 # heatmaps at 16x24. Measured here: 2000 steps in about 7 minutes on one shared CPU thread (5 minutes on two),
 # validation 2D error 3.70 / 3.84 px at step 1000 and 3.83 / 3.92 px at step 2000 in those two runs (the thread
-# count changes the float rounding); 4.51 px after 600 steps. recipes/synthetic_small.yaml then loads the backbone:
-#   epfv2 fit --config recipes/synthetic_heatmap.yaml
-#   epfv2 fit --config recipes/synthetic_small.yaml     # encoder_from: runs/synthetic_heatmap/checkpoints/last.ckpt
-seed_everything: 0                 # one seed for weights, data order and augmentation
+# count changes the float rounding); 4.51 px after 600 steps. synthetic_small then loads the backbone:
+#   epfv2 fit --config synthetic_heatmap
+#   epfv2 fit --config synthetic_small     # encoder_from: runs/synthetic_heatmap/checkpoints/last.ckpt
+base:                              # merged first (epfv2_zoo/recipes/__init__.py)
+  - base/trainer_cpu
 trainer:
   max_steps: 2000                  # optimiser steps (validation error is flat from step 1000 on)
-  accelerator: cpu
-  devices: 1
-  precision: 32-true               # "bf16-mixed" for bf16 autocast
-  gradient_clip_val: 1.0           # global gradient-norm clipping
-  log_every_n_steps: 10
   val_check_interval: 500          # validate every N training steps
-  check_val_every_n_epoch: null    # (so val_check_interval counts steps across epochs)
-  deterministic: true
-  default_root_dir: runs/synthetic_heatmap
-  callbacks:
-    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
-      init_args:
-        dirpath: runs/synthetic_heatmap/checkpoints  # fixed folder (not under the logger's version_N)
-        save_last: true            # last.ckpt there: what encoder_from points at
 model:
   class_path: epfv2_zoo.train.heatmap.HeatmapPretrain
   init_args:
@@ -33,7 +21,6 @@ model:
     invisible_weight: 0.0          # joints outside a view: zero target with zero weight (masked)
     joints: null                   # null: all 26 joints of the architecture's skeleton
     head_channels: 64              # width of the deconvolution head
-    recipe: synthetic_heatmap
     optim:
       lr: 0.002                    # AdamW learning rate
       weight_decay: 0.005          # EPFv1 heatmap stage (not applied to norms, biases, embeddings)

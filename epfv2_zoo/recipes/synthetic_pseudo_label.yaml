@@ -8,7 +8,7 @@ trainer:
   devices: 1                       # more devices (DDP) each write their own shard-r{rank}-... files
   precision: 32-true               # pseudo-labels are stored as float32 whatever the compute precision
   logger: false                    # nothing to log while predicting
-  default_root_dir: runs/pseudo_labels
+  default_root_dir: runs/pseudo_labels   # beside the shards it writes
   callbacks:
     - class_path: epfv2_zoo.train.pseudo_labels.PseudoLabelWriter
       init_args:
@@ -22,7 +22,6 @@ model:
       image_size: [128, 160]       # must equal the data's image_size
       backbone__image_size: [128, 160]
     init_from: null                # REQUIRED on the command line: zoo name, hf-hub:org/repo@rev or published folder
-    recipe: synthetic_pseudo_label
 data:
   class_path: epfv2_zoo.train.data.SyntheticDataModule
   init_args:

@@ -1,17 +1,10 @@
 # Smoke recipe: the tiny test architecture on the built-in synthetic rig; runs in about a minute on 2 CPU cores.
-# epfv2 fit --config recipes/synthetic_tiny.yaml
-seed_everything: 0                 # one seed for weights, data order and augmentation
+# epfv2 fit --config synthetic_tiny
+base:                              # merged first (epfv2_zoo/recipes/__init__.py)
+  - base/trainer_cpu
 trainer:
   max_steps: 50                    # optimiser steps
-  accelerator: cpu
-  devices: 1
-  precision: 32-true               # "bf16-mixed" for bf16 autocast
-  gradient_clip_val: 1.0           # global gradient-norm clipping
-  log_every_n_steps: 10
   val_check_interval: 50           # validate every N training steps
-  check_val_every_n_epoch: null    # (so val_check_interval counts steps across epochs)
-  deterministic: true
-  default_root_dir: runs/synthetic_tiny
 model:
   class_path: epfv2_zoo.train.supervised.EPFv2Supervised
   init_args:
@@ -20,7 +13,6 @@ model:
       num_views: 4                 # the synthetic default rig has 4 cameras
       image_size: [64, 96]
       backbone__image_size: [64, 96]
-    recipe: synthetic_tiny
     optim:
       lr: 0.001                    # AdamW learning rate
       weight_decay: 0.0005         # not applied to norms, biases, embeddings

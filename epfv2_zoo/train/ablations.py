@@ -446,8 +446,9 @@ def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, flo
     else:
         module = EPFv2Supervised(**kwargs)
         dm = shared(config=data, batch_size=spec.batch_size)
+    # each run shows Lightning's step progress bar (runs take minutes); the study logs one line per run around it
     trainer_kwargs = dict(accelerator=accelerator, devices=1, logger=False, enable_checkpointing=False,
-                          enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0)
+                          enable_progress_bar=True, enable_model_summary=False, num_sanity_val_steps=0)
     trainer = L.Trainer(max_steps=spec.steps, max_epochs=-1, limit_val_batches=0, gradient_clip_val=1.0,
                         deterministic=True if accelerator == "cpu" else "warn", **trainer_kwargs)
     trainer.fit(module, datamodule=dm)

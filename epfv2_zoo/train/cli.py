@@ -45,21 +45,27 @@ class EPFv2CLI(LightningCLI):
 
 
 def resolve_config_args(argv: Sequence[str]) -> list[str]:
-    """``argv`` with every ``--config X`` / ``--config=X`` / ``-c X`` resolved to a file (recipe names allowed)."""
-    from epfv2_zoo.recipes import resolve_recipe
+    """``argv`` with every ``--config X`` / ``--config=X`` / ``-c X`` expanded into the recipe's layers (recipe names
+    allowed; bases and name-derived values: :mod:`epfv2_zoo.recipes`). Only the first config derives values from its
+    name: a later one overlays it."""
+    from epfv2_zoo.recipes import recipe_layers
 
-    out, args = [], list(argv)
+    out, args, first = [], list(argv), True
     i = 0
     while i < len(args):
         a = args[i]
+        value = None
         if a in ("--config", "-c") and i + 1 < len(args):
-            out += [a, resolve_recipe(args[i + 1])]
-            i += 2
+            value, i = args[i + 1], i + 2
+        elif a.startswith("--config="):
+            value, i = a[len("--config="):], i + 1
+        if value is None:
+            out.append(a)
+            i += 1
             continue
-        if a.startswith("--config="):
-            a = "--config=" + resolve_recipe(a[len("--config="):])
-        out.append(a)
-        i += 1
+        for layer in recipe_layers(value, derive=first):
+            out += ["--config", layer]
+        first = False
     return out
 
 

@@ -1,0 +1,115 @@
+"""Recipes compose (``base:`` files, name-derived values): every composed recipe's effective config equals the one
+it had before the recipes were factored into base files, except for the intended changes listed here; the
+checkpoint folder and the TensorBoard logs follow ``default_root_dir``.
+
+``fixtures/recipes_effective_before_composition.json`` is ``epfv2 fit --config NAME --print_config`` of every recipe
+at the commit before the factoring (``predict`` for the pseudo-labeling recipe).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from epfv2_zoo.cli import main
+from epfv2_zoo.recipes import RECIPES_DIR, list_recipes, load_recipe, recipe_layers
+
+BEFORE = json.loads((Path(__file__).parent / "fixtures" / "recipes_effective_before_composition.json").read_text())
+#: Lightning's defaults, now stated by the base files: the same run.
+MADE_EXPLICIT = {"trainer.logger": (None, True), "trainer.log_every_n_steps": (None, 50),
+                 "trainer.precision": (None, "32-true")}
+CALLBACKS = ["epfv2_zoo.train.callbacks.LearningRate", "epfv2_zoo.train.callbacks.Throughput",
+             "epfv2_zoo.train.callbacks.RunCheckpoint"]
+PREDICT_ONLY = "synthetic_pseudo_label"
+
+
+def _flat(d, prefix=""):
+    if not isinstance(d, dict):
+        return {prefix[:-1]: d}
+    out = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}{k}."))
+    return out
+
+
+def _print_config(name: str, *extra: str) -> dict:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), pytest.raises(SystemExit):
+        main(["predict" if name == PREDICT_ONLY else "fit", "--config", name, *extra, "--print_config"])
+    return yaml.safe_load(buf.getvalue())
+
+
+def test_the_snapshot_covers_every_recipe():
+    assert sorted(BEFORE) == list_recipes()
+
+
+@pytest.mark.parametrize("name", list_recipes())
+def test_composed_recipe_equals_its_former_effective_config(name):
+    now = _print_config(name)
+    before, after = _flat({k: v for k, v in BEFORE[name].items()}), _flat(now)
+    before = {k: v for k, v in before.items() if not k.startswith("trainer.callbacks")}
+    after = {k: v for k, v in after.items() if not k.startswith("trainer.callbacks")}
+    for key, (old, new) in MADE_EXPLICIT.items():
+        if before.get(key) == old and after.get(key) == new:
+            before[key] = new
+    assert after == before
+    callbacks = now["trainer"]["callbacks"]
+    if name == PREDICT_ONLY:
+        assert [c["class_path"] for c in callbacks] == ["epfv2_zoo.train.pseudo_labels.PseudoLabelWriter"]
+        return
+    # every training recipe: checkpoints under default_root_dir (no fixed dirpath), the LR and throughput logged,
+    # TensorBoard (Lightning's default logger; tensorboard is a dependency)
+    assert [c["class_path"] for c in callbacks] == CALLBACKS and now["trainer"]["logger"] is True
+    checkpoint = callbacks[-1]["init_args"]
+    assert checkpoint["dirpath"] is None and checkpoint["save_last"] is True
+    old = [c for c in BEFORE[name]["trainer"]["callbacks"] or [] if c["class_path"].endswith("ModelCheckpoint")]
+    for key in ("monitor", "mode", "every_n_train_steps"):
+        if old and old[0]["init_args"].get(key) is not None:
+            assert checkpoint[key] == old[0]["init_args"][key], key
+
+
+def test_recipes_state_only_what_differs():
+    # the near copies are gone: the supervised synthetic recipes are a few lines over their bases
+    for name in ("synthetic_r18", "synthetic_mnv4s", "synthetic_teacher_r50", "egobody3m_r18", "egobody3m_r50"):
+        lines = [ln for ln in (RECIPES_DIR / f"{name}.yaml").read_text().splitlines()
+                 if ln.strip() and not ln.lstrip().startswith("#")]
+        assert len(lines) <= 20, (name, len(lines))
+        assert "default_root_dir" not in (RECIPES_DIR / f"{name}.yaml").read_text()
+    merged = load_recipe("synthetic_small")
+    assert merged["data"]["init_args"]["config"]["image_size"] == [64, 96]  # the recipe over its base
+    assert merged["data"]["init_args"]["config"]["clip_len"] == 8           # from base/synthetic_data
+    assert merged["trainer"]["default_root_dir"] == "runs/synthetic_small"
+    assert len(recipe_layers("synthetic_small")) == 5  # 3 bases, the recipe, the name-derived values
+
+
+def test_a_second_config_overlays_without_renaming_the_run(tmp_path):
+    overlay = tmp_path / "more_steps.yaml"
+    overlay.write_text("trainer:\n  max_steps: 7\n")
+    cfg = _print_config("synthetic_small", "--config", str(overlay))
+    assert cfg["trainer"]["max_steps"] == 7 and cfg["trainer"]["default_root_dir"] == "runs/synthetic_small"
+    assert cfg["model"]["init_args"]["recipe"] == "synthetic_small"
+
+
+def test_checkpoints_and_logs_follow_default_root_dir(tmp_path):
+    root = tmp_path / "elsewhere"
+    assert main(["fit", "--config", "synthetic_tiny", "--trainer.default_root_dir", str(root),
+                 "--trainer.max_steps", "2", "--trainer.val_check_interval", "2", "--trainer.limit_val_batches", "1",
+                 "--trainer.log_every_n_steps", "1",
+                 "--trainer.enable_progress_bar", "false", "--data.init_args.config.train_sequences", "1",
+                 "--data.init_args.config.sequence_length", "8"]) == 0
+    assert (root / "checkpoints" / "last.ckpt").is_file()
+    events = list((root / "lightning_logs").rglob("events.out.tfevents.*"))
+    assert events, "no TensorBoard event file"
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(events[0].parent))
+    acc.Reload()
+    tags = set(acc.Tags()["scalars"])
+    for tag in ("train/loss", "train/w_d", "train/detach", "lr-AdamW/pg1", "train/samples_per_s", "val/mpjpe",
+                "val/mpjpe/wrists", "val/proposal_2d_error_px"):
+        assert tag in tags, (tag, sorted(tags))
