@@ -5,8 +5,8 @@ every other subcommand is a zoo command: a module ``epfv2_zoo.commands.<name>`` 
 ``add_arguments(parser)`` and ``run(args) -> int``, with its one-line help in :data:`ZOO_COMMANDS`. Only the command
 being run is imported, so ``epfv2 info`` never pays for Lightning and ``epfv2 --help`` imports no command at all.
 
-Errors a user can cause (bad arguments, missing files, unknown names, a rig that does not fit: ``ValueError``,
-``OSError``, the hub's ``HubError``, argparse / jsonargparse errors) end as ONE line on stderr, ``epfv2 CMD: error:
+Errors a user can cause (bad arguments, missing files, unknown names, a rig that does not fit, an optional extra not
+installed: ``ValueError``, ``OSError``, the hub's ``HubError``, ``MissingExtraError``, argparse / jsonargparse errors) end as ONE line on stderr, ``epfv2 CMD: error:
 ...``, and exit status 2. ``--debug`` (anywhere on the command line) or ``EPFV2_DEBUG=1`` shows the traceback
 instead. Anything else is a bug and keeps its traceback.
 """
@@ -81,7 +81,9 @@ def _usage_errors() -> tuple[type[BaseException], ...]:
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     """Errors a user can cause (module docstring)."""
-    errors: list[type[BaseException]] = [*_usage_errors(), ValueError, OSError]
+    from epfv2_zoo.errors import MissingExtraError
+
+    errors: list[type[BaseException]] = [*_usage_errors(), ValueError, OSError, MissingExtraError]
     try:
         from epfv2_zoo.hub.errors import HubError
 

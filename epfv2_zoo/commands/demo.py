@@ -8,7 +8,7 @@
    against: the same model fed blank images (what it gets from the headset trajectory alone) and the mean
    training pose (no input at all); then the per-frame latency.
 4. Write ``demo.png`` (every view with 2D overlays, the 3D skeleton, uncertainty) and ``demo.gif`` of the first
-   sequence, and ``report.json``.
+   sequence, ``demo.rrd`` (a Rerun recording of it, when rerun-sdk is installed) and ``report.json``.
 
 ``--train`` (opt-in) first trains a paper-sized model (``--name``, default ``epfv2-r18``) with its synthetic recipe
 for a bounded time, publishes it into the local Hugging Face cache and loads it back by name. On a CPU that shows the
@@ -23,6 +23,8 @@ import dataclasses
 import json
 import time
 from pathlib import Path
+
+from epfv2_zoo.viz.rerun_log import INSTALL_HINT
 
 #: The weights the demo runs by default (bundled inside the package).
 DEFAULT_WEIGHTS = "epfv2-small-synth"
@@ -129,6 +131,18 @@ def _row(name: str, s: dict, parts: list[str]) -> str:
             + "".join(f"{s['per_part_mpjpe_cm'][p]:10.2f}" for p in parts))
 
 
+def _write_rrd(seq, output, model, path: Path):
+    """The first sequence as a Rerun recording (``rerun out.rrd`` opens it); None when rerun-sdk is missing."""
+    from epfv2_zoo.errors import MissingExtraError
+    from epfv2_zoo.viz.rerun_log import sequence_from_batch, write_rrd
+
+    try:
+        return write_rrd(path, sequence_from_batch(seq, model.default_rig, output, model.cfg.skeleton),
+                         recording_name=f"epfv2 demo: {model.hub_info.name}")
+    except MissingExtraError:
+        return None
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
@@ -180,5 +194,7 @@ def run(args: argparse.Namespace) -> int:
     step = max(seq.num_frames // max(args.gif_frames, 1), 1)
     gif = render_sequence([preds.frame(t) for t in range(0, seq.num_frames, step)], out / "demo.gif", fps=10)
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-    print(f"  wrote {png}, {gif} and {out / 'report.json'} ({time.perf_counter() - t_start:.0f} s in all)")
+    rrd = _write_rrd(seq, first, model, out / "demo.rrd")
+    print(f"  wrote {png}, {gif}, {rrd or '(no demo.rrd: ' + INSTALL_HINT + ')'} and {out / 'report.json'} "
+          f"({time.perf_counter() - t_start:.0f} s in all)")
     return 0

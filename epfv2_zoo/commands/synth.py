@@ -6,6 +6,8 @@
   ``frameNNNN.json``, ``DIR/rig.json`` and ``DIR/splits.json``. Read it back with
   ``EgoBody3MDataset(EgoBody3MConfig(root=DIR, rig_file=DIR/rig.json, splits_file=DIR/splits.json, ...))``
   (any camera count: ``--rig headset-b`` gives cam0..cam2). Same seed, same files.
+* ``epfv2 synth --rerun out.rrd [--split ...] [--frames T]`` writes sequence 0 of the split as a Rerun recording
+  (:mod:`epfv2_zoo.viz.rerun_log`) to browse the synthetic data and its labels.
 * ``--format frames`` writes each sequence as a recording for ``epfv2 track``: ``DIR/<seq_id>/NNNN_cam{k}.jpg`` +
   ``DIR/<seq_id>/poses.json``, with ``DIR/rig.json``.
 * ``epfv2 synth --preview out.png [--rig ...] [--split ...] [--image-size H W] [--seed S] [--frame K]`` draws
@@ -28,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     mode = parser.add_mutually_exclusive_group(required=True)
     mode.add_argument("--out", type=Path, help="dataset folder to write (created)")
     mode.add_argument("--preview", type=Path, help="write a PNG of the views of one frame with its 2D joints")
+    mode.add_argument("--rerun", type=Path, help="write a Rerun recording (.rrd) of sequence 0 of the split: views, "
+                                                 "2D and 3D labels, headset and cameras (needs rerun-sdk)")
     parser.add_argument("--format", choices=FORMATS, default="egobody3m",
                         help="on-disk layout: egobody3m (default; the EgoBody3M loader reads it) or frames (a "
                              "recording as `epfv2 track` reads it: <frame>_cam{k}.jpg + poses.json)")
@@ -92,10 +96,26 @@ def write_preview(path: Path, split: str, frames: int, frame: int | None, image_
     return save_figure(fig, path)
 
 
+def write_synthetic_rrd(path: Path, split: str, frames: int, image_size: tuple[int, int], rig: str, seed: int) -> Path:
+    """Sequence 0 of ``split`` (its views, 2D and 3D labels, headset path and cameras) as a Rerun recording."""
+    from epfv2_zoo.data.synthetic import SyntheticEgoDataset
+    from epfv2_zoo.viz.rerun_log import require_rerun, sequence_from_batch, write_rrd
+
+    require_rerun()
+    if split == "unlabeled":
+        raise ValueError("the unlabeled split has no labels to show; pick a labelled split")
+    dataset = SyntheticEgoDataset(synthetic_config(split, 1, frames, image_size, rig, seed), split)
+    return write_rrd(path, sequence_from_batch(dataset.sequence(0), dataset.rig),
+                     recording_name=f"synthetic {split} sequence 0 ({dataset.rig.name}, seed {seed})")
+
+
 def run(args: argparse.Namespace) -> int:
     from epfv2_zoo.data.synthetic.export import export_synthetic
 
     image_size = (int(args.image_size[0]), int(args.image_size[1]))
+    if args.rerun is not None:
+        print(write_synthetic_rrd(args.rerun, args.split, args.frames, image_size, args.rig, args.seed))
+        return 0
     if args.preview is not None:
         path = write_preview(args.preview, args.split, args.frames, args.frame, image_size, args.rig, args.seed)
         print(path)

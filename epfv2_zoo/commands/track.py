@@ -6,7 +6,8 @@ headset-poses file (formats: :mod:`epfv2_zoo.tracking.poses`; JSON or CSV by fra
 runtime exports). Everything is checked before any work (:mod:`epfv2_zoo.tracking.recording`). Then every frame is
 resized to the model's input size (the rig adjusted exactly), streamed through ``model.stream(rig)`` with a progress
 bar, and the predictions are written (:mod:`epfv2_zoo.tracking.output`; ``.npz`` and, with ``--json``, JSON).
-``--viz DIR`` adds an overlay GIF (``--video mp4`` needs ffmpeg) and a 3D plot of the trajectory.
+``--viz DIR`` adds an overlay GIF (``--video mp4`` needs ffmpeg) and a 3D plot of the trajectory; ``--rerun out.rrd``
+a Rerun recording of every frame (:mod:`epfv2_zoo.viz.rerun_log`).
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--viz", type=Path, default=None, help="also write overlay.gif and trajectory.png here")
     parser.add_argument("--viz-frames", type=int, default=30, help="frames in the overlay (default 30)")
     parser.add_argument("--video", choices=("gif", "mp4"), default="gif", help="overlay format (mp4 needs ffmpeg)")
+    parser.add_argument("--rerun", type=Path, default=None,
+                        help="also write a Rerun recording (.rrd): views, 3D body, headset, uncertainty per frame "
+                             "(needs rerun-sdk: pip install 'epfv2_zoo[viz]')")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -56,6 +60,12 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--json must end in .json, got {args.json}")
     if args.viz_frames < 1:
         raise ValueError(f"--viz-frames must be >= 1, got {args.viz_frames}")
+    if args.rerun is not None:
+        from epfv2_zoo.viz.rerun_log import require_rerun
+
+        require_rerun()  # before any work: the one-line install hint
+        if args.rerun.suffix != ".rrd":
+            raise ValueError(f"--rerun must end in .rrd, got {args.rerun}")
     recording = open_recording(args.recording, args.rig, args.poses, layout=args.layout, pattern=args.pattern,
                                pose_frame=args.pose_frame, frame_timestamps=args.frame_timestamps)
     model = load(args.model)
@@ -72,6 +82,10 @@ def run(args: argparse.Namespace) -> int:
     if args.viz is not None:
         written += write_visuals(model, recording, output, args.viz, frames=args.viz_frames, video=args.video,
                                  resize_mode=args.resize_mode)
+    if args.rerun is not None:
+        from epfv2_zoo.tracking.run import write_track_rrd
+
+        written.append(write_track_rrd(model, recording, output, args.rerun, resize_mode=args.resize_mode))
     for path in written:
         print(f"[track] wrote {path}")
     return 0

@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-frames", type=int, default=None, help="draw at most this many frames")
     parser.add_argument("--fps", type=float, default=15.0, help="GIF frame rate (default 15; divide by --stride)")
     parser.add_argument("--dpi", type=int, default=80, help="pixels per inch of the panels (default 80)")
+    parser.add_argument("--rerun", type=Path, default=None,
+                        help="also write a Rerun recording (.rrd) of every frame, in the headset frame (needs "
+                             "rerun-sdk: pip install 'epfv2_zoo[viz]')")
 
 
 def write_outputs(predictions, out_dir: Path, frames: list[int], gif: bool = False, fps: float = 15.0,
@@ -108,11 +111,29 @@ def model_predictions(name_or_path: str, split: str, frames: int, seed: int = 0)
     return predictions_from_model(batch, output, model.cfg.skeleton)
 
 
+def write_predictions_rrd(preds, path: Path) -> Path:
+    """A prediction file's frames as a Rerun recording, in the headset frame (the file holds no headset poses)."""
+    import numpy as np
+
+    from epfv2_zoo.viz.rerun_log import RerunSequence, write_rrd
+
+    t = preds.num_frames
+    seq = RerunSequence(skeleton=preds.skeleton, rig=None, world_from_headset=np.broadcast_to(np.eye(4), (t, 4, 4)),
+                        pred_headset=preds.pred_headset, images=preds.images, gt_headset=preds.gt_headset,
+                        gt_2d=preds.gt_2d, gt_visible=preds.gt_2d_valid, cholesky=preds.cholesky,
+                        pred_2d=preds.pred_2d, pred_2d_valid=preds.pred_2d_valid)
+    return write_rrd(path, seq)
+
+
 def run(args: argparse.Namespace) -> int:
     from epfv2_zoo.viz.io import load_predictions, save_predictions
 
     if args.stride < 1:
         raise ValueError(f"--stride must be >= 1, got {args.stride}")
+    if args.rerun is not None:
+        from epfv2_zoo.viz.rerun_log import require_rerun
+
+        require_rerun()
     if args.model is not None:
         preds = model_predictions(args.model, args.split, args.frames, args.seed)
         args.out.mkdir(parents=True, exist_ok=True)
@@ -128,6 +149,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         frames, single = list(range(0, preds.num_frames, args.stride))[: args.max_frames], False
     written = write_outputs(preds, args.out, frames, gif=args.gif, fps=args.fps, dpi=args.dpi, single=single)
+    if args.rerun is not None:
+        written.append(write_predictions_rrd(preds, args.rerun))
     for path in written:
         print(path)
     return 0

@@ -117,3 +117,16 @@ def trajectory_figure(output: TrackOutput, frames: Sequence[int]):
     ax.set_title(f"{output.model}: {output.num_frames} frames, skeleton at {len(frames)} of them (world frame)",
                  fontsize=9)
     return fig
+
+
+def write_track_rrd(model, recording: Recording, output: TrackOutput, path: str | Path, *,
+                    resize_mode: FitMode = "resize") -> Path:
+    """A Rerun recording of a tracked recording: every frame's views (read again, one at a time, as the model saw
+    them), the predicted body and its uncertainty in the world frame, the headset and its cameras."""
+    from epfv2_zoo.viz.rerun_log import RerunSequence, write_rrd
+
+    plans, rig = model_rig(model, recording, resize_mode)
+    seq = RerunSequence(skeleton=output.skeleton, rig=rig, world_from_headset=output.world_from_headset,
+                        pred_headset=output.joints_headset, cholesky=output.cholesky,
+                        images=lambda t: read_frame(recording, t, plans).numpy(), frame_indices=output.frame_indices)
+    return write_rrd(path, seq, recording_name=f"{output.model} on {recording.folder.name}")
