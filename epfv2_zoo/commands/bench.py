@@ -2,7 +2,8 @@
 
 A benchmark is a module exposing ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int`` (the
 contract of the zoo commands), registered in :data:`BENCHMARKS`; adding one (e.g. ``ablations``) is one entry.
-``latency``: per-frame streaming latency beside the paper's table (:mod:`epfv2_zoo.export.latency`).
+``latency``: per-frame streaming latency beside the paper's table (:mod:`epfv2_zoo.export.latency`);
+``quantization``: int8 against float32 onnxruntime (:mod:`epfv2_zoo.bench.quantization`).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import importlib
 BENCHMARKS: dict[str, str] = {
     "latency": "epfv2_zoo.export.latency",
     "ablations": "epfv2_zoo.train.ablations",
+    "quantization": "epfv2_zoo.bench.quantization",
 }
 
 
@@ -24,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
-        p.set_defaults(_bench_run=module.run)
+        p.set_defaults(_bench_run=getattr(module, "run_cli", module.run))
 
 
 def run(args: argparse.Namespace) -> int:

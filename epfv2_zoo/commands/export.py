@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 
@@ -31,6 +32,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="build the registered architecture with random weights (no download)")
     parser.add_argument("--no-check", action="store_true", help="skip the onnxruntime comparison")
     parser.add_argument("--tolerance", type=float, default=1e-4, help="max abs difference allowed (default 1e-4)")
+    parser.add_argument("--quantize", choices=("int8",), default=None,
+                        help="also write <out>_int8.onnx: onnxruntime static QDQ quantisation (per-channel int8 "
+                             "weights), calibrated on frames of the model's own rig")
+    parser.add_argument("--calibration-data", default=None,
+                        help="--quantize: calibrate on your recording (a frame folder as `epfv2 track` reads it, with "
+                             "rig.json beside it or --rig, and poses.json inside) instead of synthetic frames")
+    parser.add_argument("--keep-float", nargs="*", default=None,
+                        help="--quantize: op types or node names kept float32 (default: MatMul)")
 
 
 def _overrides(args: argparse.Namespace) -> dict:
@@ -75,8 +84,40 @@ def run(args: argparse.Namespace) -> int:
           + f"; camera models per view {list(exported.view_models)}; dynamic batch")
     print("  inputs:  " + ", ".join(exported.input_names))
     print("  outputs: " + ", ".join(exported.output_names))
-    if args.no_check:
-        return 0
-    report = check_export(model, exported, tolerance=args.tolerance)
-    print(report.summary())
-    return 0 if report.passed else 1
+    passed = True
+    if not args.no_check:
+        report = check_export(model, exported, tolerance=args.tolerance)
+        print(report.summary())
+        passed = report.passed
+    if args.quantize:
+        print(f"wrote {_quantize(model, exported, args)}")
+    return 0 if passed else 1
+
+
+def _calibration_sequences(model, args: argparse.Namespace):
+    """Calibration ``(images, poses)`` sequences: the user's recording, else synthetic frames of the model's rig."""
+    from epfv2_zoo.export.quantize import synthetic_calibration
+
+    if args.calibration_data is None:
+        return synthetic_calibration(model)
+    import numpy as np
+
+    from epfv2_zoo.tracking import open_recording
+    from epfv2_zoo.tracking.run import model_rig, read_frame
+
+    folder = Path(args.calibration_data)
+    rig_file = args.rig or folder.parent / "rig.json"
+    recording = open_recording(folder, rig_file, folder / "poses.json")
+    plans, _ = model_rig(model, recording)
+    frames = min(recording.num_frames, 64)
+    images = np.stack([read_frame(recording, t, plans).numpy() for t in range(frames)])
+    return [(images, recording.world_from_headset[:frames].numpy())]
+
+
+def _quantize(model, exported, args: argparse.Namespace) -> Path:
+    from epfv2_zoo.export.quantize import DEFAULT_KEEP_FLOAT, calibration_feeds, quantize_export
+
+    out = exported.path.with_name(exported.path.stem + "_int8.onnx")
+    feeds = calibration_feeds(exported.path, _calibration_sequences(model, args))
+    keep = DEFAULT_KEEP_FLOAT if args.keep_float is None else tuple(args.keep_float)
+    return quantize_export(exported.path, out, feeds, keep_float=keep).path

@@ -49,21 +49,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def synthetic_config(split: str, sequences: int, frames: int, image_size: tuple[int, int], rig: str,
-                     seed: int, cache: bool = False):
-    """The :class:`SyntheticConfig` with ``sequences`` sequences of ``frames`` frames in ``split`` (others empty);
-    one clip per sequence (``clip_len = stride = frames``)."""
-    from epfv2_zoo.data.synthetic import SPLITS, SyntheticConfig
-
-    if split not in SPLITS:
-        raise ValueError(f"unknown split {split!r}; known: {list(SPLITS)}")
-    if sequences < 1 or frames < 1:
-        raise ValueError(f"--sequences and --frames must be >= 1, got {sequences} and {frames}")
-    counts = {f"{s}_sequences": (sequences if s == split else 0) for s in SPLITS}
-    return SyntheticConfig(image_size=tuple(image_size), clip_len=frames, stride=frames, sequence_length=frames,
-                           rig=rig, seed=seed, cache=cache, **counts)
-
-
 def write_preview(path: Path, split: str, frames: int, frame: int | None, image_size: tuple[int, int], rig: str,
                   seed: int) -> Path:
     """Draw frame ``frame`` of sequence 0 of ``split`` (all views, ground-truth 2D joints) to ``path``."""
@@ -73,9 +58,10 @@ def write_preview(path: Path, split: str, frames: int, frame: int | None, image_
 
     from epfv2_zoo.body import EGOBODY3M_SKELETON
     from epfv2_zoo.data.synthetic import SyntheticEgoDataset
+    from epfv2_zoo.data.synthetic.dataset import single_split_config
     from epfv2_zoo.viz import draw_views, save_figure
 
-    cfg = synthetic_config(split, 1, frames, image_size, rig, seed)
+    cfg = single_split_config(split, 1, frames, image_size, rig, seed)
     k = frames // 2 if frame is None else frame
     if not 0 <= k < frames:
         raise ValueError(f"--frame {k} out of range [0, {frames})")
@@ -99,17 +85,19 @@ def write_preview(path: Path, split: str, frames: int, frame: int | None, image_
 def write_synthetic_rrd(path: Path, split: str, frames: int, image_size: tuple[int, int], rig: str, seed: int) -> Path:
     """Sequence 0 of ``split`` (its views, 2D and 3D labels, headset path and cameras) as a Rerun recording."""
     from epfv2_zoo.data.synthetic import SyntheticEgoDataset
+    from epfv2_zoo.data.synthetic.dataset import single_split_config
     from epfv2_zoo.viz.rerun_log import require_rerun, sequence_from_batch, write_rrd
 
     require_rerun()
     if split == "unlabeled":
         raise ValueError("the unlabeled split has no labels to show; pick a labelled split")
-    dataset = SyntheticEgoDataset(synthetic_config(split, 1, frames, image_size, rig, seed), split)
+    dataset = SyntheticEgoDataset(single_split_config(split, 1, frames, image_size, rig, seed), split)
     return write_rrd(path, sequence_from_batch(dataset.sequence(0), dataset.rig),
                      recording_name=f"synthetic {split} sequence 0 ({dataset.rig.name}, seed {seed})")
 
 
 def run(args: argparse.Namespace) -> int:
+    from epfv2_zoo.data.synthetic.dataset import single_split_config
     from epfv2_zoo.data.synthetic.export import export_synthetic
 
     image_size = (int(args.image_size[0]), int(args.image_size[1]))
@@ -120,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         path = write_preview(args.preview, args.split, args.frames, args.frame, image_size, args.rig, args.seed)
         print(path)
         return 0
-    cfg = synthetic_config(args.split, args.sequences, args.frames, image_size, args.rig, args.seed)
+    cfg = single_split_config(args.split, args.sequences, args.frames, image_size, args.rig, args.seed)
     result = export_synthetic(cfg, args.split, args.out, layout=args.format, progress=not args.quiet)
     print(f"wrote {len(result.sequence_ids)} sequence(s) of {cfg.sequence_length} frames to {result.root}: "
           f"{', '.join(result.sequence_ids)}")

@@ -149,8 +149,17 @@ def _write_metadata(exported: ExportedModel, model_name: str) -> None:
     import onnx
 
     proto = onnx.load(str(exported.path))
+    from epfv2_zoo.geometry.cameras import get_camera_model
+
+    batch = exported.rig.to_batch(1)
+    rig = {"params": batch.params.tolist(), "image_size": batch.image_size.tolist(),
+           "headset_from_camera": batch.headset_from_camera.tolist()}
+    names = {m: list(get_camera_model(m).param_names) for m in set(exported.view_models)}
     meta = {
         "epfv2.mode": exported.mode,
+        "epfv2.rig": json.dumps(rig),  # the export rig's tensors: epfv2_zoo.runtime needs no torch to read them
+        "epfv2.rig_name": exported.rig.name,
+        "epfv2.param_names": json.dumps(names),
         "epfv2.model": model_name,
         "epfv2.view_models": json.dumps(list(exported.view_models)),
         "epfv2.frames": str(exported.frames),

@@ -115,6 +115,18 @@ class SyntheticConfig:
         return "shifted" if split == "shifted" else self.domain
 
 
+def single_split_config(split: str, sequences: int, frames: int, image_size: tuple[int, int], rig: str = "default",
+                        seed: int = 0, channels: int = 1, cache: bool = False) -> SyntheticConfig:
+    """A :class:`SyntheticConfig` with ``sequences`` sequences of ``frames`` frames in ``split`` and none in the other
+    splits; one clip per sequence (``clip_len = stride = frames``)."""
+    _check_split(split)
+    if sequences < 1 or frames < 1:
+        raise ValueError(f"sequences and frames must be >= 1, got {sequences} sequences of {frames} frames")
+    counts = {f"{s}_sequences": (sequences if s == split else 0) for s in SPLITS}
+    return SyntheticConfig(image_size=tuple(image_size), clip_len=frames, stride=frames, sequence_length=frames,
+                           rig=rig, seed=seed, channels=channels, cache=cache, **counts)
+
+
 def _check_split(split: str) -> None:
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; known: {list(SPLITS)}")

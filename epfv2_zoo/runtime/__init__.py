@@ -1,0 +1,12 @@
+"""Torch-free streaming inference on an exported stream-mode ONNX file: numpy + onnxruntime only.
+
+``from epfv2_zoo.runtime import OnnxTracker`` imports neither torch nor timm, so a deployment needs only
+``onnxruntime`` and ``numpy``: ``OnnxTracker("model_stream.onnx").step(images, world_from_headset)`` behaves like
+``model.stream().step(...)`` (the same outputs to 1e-4, the KV cache kept between calls; ``reset()`` starts a new
+sequence). The rig the graph was exported with travels inside the file (its metadata); another calibration of the same
+camera layout is a rig JSON file (:func:`rig_tensors`).
+"""
+
+from epfv2_zoo.runtime.tracker import OnnxStepOutput, OnnxTracker, rig_tensors
+
+__all__ = ["OnnxStepOutput", "OnnxTracker", "rig_tensors"]

@@ -1,0 +1,56 @@
+"""int8 export: onnxruntime static QDQ quantisation of the bundled model, calibrated on synthetic frames of its rig,
+changes its synthetic test MPJPE by at most 0.3 cm and runs in the torch-free runtime; the CLI writes it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import onnx
+import pytest
+
+from epfv2_zoo.bench.evaluate import synthetic_config_of_recipe
+from epfv2_zoo.bench.quantization import streamed_metrics
+from epfv2_zoo.cli import main
+from epfv2_zoo.export.onnx_export import export_onnx
+from epfv2_zoo.export.quantize import DEFAULT_KEEP_FLOAT, calibration_feeds, quantize_export, synthetic_calibration
+from epfv2_zoo.hub import load
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    model = load("epfv2-small-synth")
+    root = tmp_path_factory.mktemp("int8")
+    fp32 = export_onnx(model, root / "small.onnx", "stream").path
+    feeds = calibration_feeds(fp32, synthetic_calibration(model))  # the defaults: 4 sequences, 64 feeds
+    int8 = quantize_export(fp32, root / "small_int8.onnx", feeds)
+    return model, fp32, int8
+
+
+def test_int8_costs_at_most_0_3_cm_on_the_bundled_model(pair):
+    model, fp32, int8 = pair
+    cfg, _ = synthetic_config_of_recipe("synthetic_small")
+    cfg = dataclasses.replace(cfg, test_sequences=3)
+    ref, _ = streamed_metrics(fp32, cfg, model.skeleton)
+    q, _ = streamed_metrics(int8.path, cfg, model.skeleton)
+    assert abs(q["mpjpe"] - ref["mpjpe"]) <= 0.3, (q["mpjpe"], ref["mpjpe"])
+    assert abs(q["pa_mpjpe"] - ref["pa_mpjpe"]) <= 0.3
+
+
+def test_the_int8_file_is_quantised_where_it_should_be(pair):
+    _, fp32, int8 = pair
+    graph = onnx.load(str(int8.path))
+    ops = {n.op_type for n in graph.graph.node}
+    assert {"QuantizeLinear", "DequantizeLinear"} <= ops
+    meta = {p.key: p.value for p in graph.metadata_props}
+    assert meta["epfv2.mode"] == "stream" and "epfv2.rig" in meta and '"kept_float": ["MatMul"]' in meta[
+        "epfv2.quantization"]
+    assert int8.kept_float == DEFAULT_KEEP_FLOAT and int8.calibration_feeds == 64
+    with pytest.raises(ValueError, match="keep_float names no node"):
+        quantize_export(fp32, fp32.with_name("x.onnx"), [{}], keep_float=["NoSuchOp"])
+
+
+def test_export_cli_writes_the_int8_file(tmp_path):
+    out = tmp_path / "small.onnx"
+    assert main(["export", "epfv2-small-synth", "--out", str(out), "--mode", "stream", "--no-check",
+                 "--quantize", "int8"]) == 0
+    assert (tmp_path / "small_int8.onnx").is_file()

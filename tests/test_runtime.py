@@ -1,0 +1,86 @@
+"""The torch-free runtime: ``OnnxTracker`` on a stream-mode export equals the torch tracker to 1e-4 over a sequence
+longer than the window, in a subprocess where importing torch is blocked."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import torch
+
+from epfv2_zoo.data.synthetic import SyntheticConfig, SyntheticEgoDataset
+from epfv2_zoo.export.onnx_export import export_onnx
+from epfv2_zoo.hub import load
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    model = load("epfv2-small-synth")
+    root = tmp_path_factory.mktemp("runtime")
+    path = export_onnx(model, root / "small_stream.onnx", "stream").path
+    frames = model.cfg.decoder.window + 4
+    cfg = SyntheticConfig(image_size=tuple(model.cfg.image_size), clip_len=frames, stride=frames,
+                          sequence_length=frames, test_sequences=1)
+    seq = SyntheticEgoDataset(cfg, "test").sequence(0)
+    tracker = model.stream()
+    outs = [tracker.step(seq.images[0, t], seq.world_from_headset[0, t]) for t in range(frames)]
+    np.savez(root / "reference.npz", images=seq.images[0].numpy(), poses=seq.world_from_headset[0].numpy(),
+             **{k: torch.stack([getattr(o, k) for o in outs]).numpy()
+                for k in ("joints_headset", "joints_world", "proposal", "cholesky")})
+    return model, path, root
+
+
+def test_onnx_tracker_equals_the_torch_tracker_without_torch(exported):
+    model, path, root = exported
+    script = textwrap.dedent(f"""
+        import json, sys
+        sys.modules["torch"] = None          # importing torch now raises ImportError
+        import numpy as np
+        from epfv2_zoo.runtime import OnnxTracker
+
+        ref = np.load({str(root / "reference.npz")!r})
+        tracker = OnnxTracker({str(path)!r})
+        worst = {{}}
+        for t in range(ref["images"].shape[0]):
+            out = tracker.step(ref["images"][t], ref["poses"][t])
+            for k in ("joints_headset", "joints_world", "proposal", "cholesky"):
+                worst[k] = max(worst.get(k, 0.0), float(np.abs(getattr(out, k) - ref[k][t]).max()))
+        first = tracker.step(ref["images"][0], ref["poses"][0])
+        tracker.reset()
+        again = tracker.step(ref["images"][0], ref["poses"][0])
+        worst["reset"] = float(np.abs(again.joints_headset - ref["joints_headset"][0]).max())
+        heavy = sorted(m for m in ("torch", "timm", "lightning") if sys.modules.get(m) is not None)
+        print(json.dumps({{"worst": worst, "frames": tracker.frames_seen, "heavy": heavy,
+                          "history_matters": float(np.abs(first.joints_headset - ref["joints_headset"][0]).max())}}))
+    """)
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    result = json.loads(res.stdout.strip().splitlines()[-1])
+    assert result["heavy"] == [] and result["frames"] == 1
+    assert max(result["worst"].values()) <= 1e-4, result["worst"]
+    assert result["history_matters"] > 1e-4  # the KV cache is really kept between steps (reset clears it)
+
+
+def test_runtime_refuses_bad_input(exported, tmp_path):
+    from epfv2_zoo.runtime import OnnxTracker
+
+    model, path, _ = exported
+    tracker = OnnxTracker(path)
+    h, w = model.cfg.image_size
+    with pytest.raises(ValueError, match="in \\[0, 1\\]"):
+        tracker.step(np.full((4, 1, h, w), 255.0, np.float32), np.eye(4))
+    with pytest.raises(ValueError, match="images must be"):
+        tracker.step(np.zeros((3, 1, h, w), np.float32), np.eye(4))
+    with pytest.raises(ValueError, match="pass world_from_headset"):
+        tracker.step(np.zeros((4, 1, h, w), np.float32))
+    # another calibration of the same layout as a rig file; a layout the graph was not exported for is refused
+    rig = json.loads(json.dumps(model.default_rig.to_dict()))
+    (tmp_path / "rig.json").write_text(json.dumps(rig))
+    OnnxTracker(path, rig=tmp_path / "rig.json").step(np.full((4, 1, h, w), 0.5, np.float32), np.eye(4))
+    rig["cameras"][0]["model"] = "pinhole"
+    with pytest.raises(ValueError, match="exported for 'double_sphere'"):
+        OnnxTracker(path, rig=rig)
