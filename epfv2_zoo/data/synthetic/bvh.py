@@ -148,7 +148,7 @@ def bvh_positions(clip: BVHClip) -> np.ndarray:
     return pos
 
 
-def _resample(x: np.ndarray, src_fps: float, dst_fps: float) -> np.ndarray:
+def resample(x: np.ndarray, src_fps: float, dst_fps: float) -> np.ndarray:
     """Linear resampling of ``(F, ...)`` from ``src_fps`` to ``dst_fps`` over the same duration."""
     f = x.shape[0]
     duration = (f - 1) / src_fps
@@ -184,5 +184,5 @@ def load_bvh(path: str | Path, joint_map: dict[str, str], scale: float = 0.01,
         raise ValueError(f"{path}: joint_map names BVH nodes {absent} that the file lacks; it has {names}")
     pos = bvh_positions(clip)[:, [names.index(joint_map[n]) for n in ours]] * scale
     if target_fps is not None and clip.frame_time > 0 and abs(1.0 / clip.frame_time - target_fps) > 1e-6:
-        pos = _resample(pos, 1.0 / clip.frame_time, target_fps)
+        pos = resample(pos, 1.0 / clip.frame_time, target_fps)
     return torch.tensor(pos, dtype=torch.float32)

@@ -6,9 +6,16 @@ Splits (:data:`SPLITS`), all deterministic functions of ``SyntheticConfig.seed``
 * ``unlabeled``: the same kind of data for the auto-labelling system; its items go through
   :meth:`EgoBatch.without_labels`, so labels are never exposed;
 * ``shifted``: the ``"shifted"`` appearance domain (other textures, lighting, noise);
+* ``held_out``: test sequences made only of the motion kinds in ``held_out_kinds``, which no other split contains:
+  how far a model generalises beyond the motions it was trained on;
 * ``headset_b_train`` / ``headset_b_val`` / ``headset_b_test``: the 3-camera
   :func:`~epfv2_zoo.data.synthetic.rigs.headset_b_rig`, worn as :data:`~epfv2_zoo.data.synthetic.rigs.HEADSET_B_MOUNT`
   (``headset_b_mount``); the validation split picks fine-tuning settings without touching the test split.
+
+Motion from files: with ``motion_dir`` (a folder of BVH / ASF-AMC clips, :mod:`~epfv2_zoo.data.synthetic.mocap`),
+each sequence of the ``motion_splits`` replays a window of a random file, retargeted onto its subject, with
+probability ``motion_ratio`` (drawn from its motion seed), and procedural motion otherwise. The test splits stay
+procedural by default, so a benchmark does not score clips of the files a model trained on.
 
 Every sequence has its own subject, motion and scene seeds drawn from ``numpy.random.SeedSequence([seed,
 split code, index])``, so splits never share a subject or a motion. Clips are windows of ``clip_len``
@@ -31,8 +38,10 @@ import torch
 from torch.utils.data import Dataset
 
 from epfv2_zoo.data.batch import EgoBatch
+from epfv2_zoo.data.synthetic.asf_amc import CMU_FPS
 from epfv2_zoo.data.synthetic.headset import headset_pose
-from epfv2_zoo.data.synthetic.motion import Motion, generate_motion
+from epfv2_zoo.data.synthetic.mocap import find_motion_files, motion_library
+from epfv2_zoo.data.synthetic.motion import ACTIVITIES, Motion, all_kinds, generate_motion
 from epfv2_zoo.data.synthetic.rigs import get_mount, get_rig
 from epfv2_zoo.data.synthetic.scene import get_style, sample_scene
 from epfv2_zoo.data.synthetic.sequence import render_motion
@@ -41,7 +50,8 @@ from epfv2_zoo.geometry.named_rigs import DEFAULT_IMAGE_SIZE
 from epfv2_zoo.geometry.transforms import apply_transform, invert_transform
 
 #: Split names; each split's seed code is its position (new splits go at the end, so older splits keep their data).
-SPLITS = ("train", "val", "test", "unlabeled", "shifted", "headset_b_train", "headset_b_test", "headset_b_val")
+SPLITS = ("train", "val", "test", "unlabeled", "shifted", "headset_b_train", "headset_b_test", "headset_b_val",
+          "held_out")
 _SPLIT_CODE = {name: i + 1 for i, name in enumerate(SPLITS)}
 #: EgoBatch fields with a time axis at dimension 1.
 _TIME_FIELDS = ("images", "world_from_headset", "joints_world", "joints_headset", "joints_2d", "visibility",
@@ -59,6 +69,14 @@ class SyntheticConfig:
         sequence_length: frames per rendered sequence (>= clip_len).
         train_sequences ... headset_b_val_sequences: sequences per split.
         rig: ``"default"`` (EgoBody3M-like, 4 views) or ``"headset-b"`` (3 views) for the non-headset-B splits.
+        motion_kinds: the procedural motion repertoire: ``"classic"`` (the ten :data:`~epfv2_zoo.data.synthetic.motion.
+            ACTIVITIES`, the default and what the bundled weights saw), ``"wide"`` (every kind of
+            :func:`~epfv2_zoo.data.synthetic.motion.all_kinds`), or a comma-separated list of kinds.
+        held_out_kinds: kinds left out of every split but ``held_out``, which holds only them.
+        motion_dir: a folder of mocap files to mix in (module docstring); ``None`` = procedural motion only.
+        motion_ratio: the fraction of ``motion_splits`` sequences whose motion comes from ``motion_dir``.
+        motion_splits: the splits that take motion from ``motion_dir``.
+        amc_fps: the frame rate of the folder's AMC files (they do not store one; CMU: 120).
         headset_b_mount: how headset B is worn in its splits: ``"headset-b"`` (its own mount, the default) or
             ``"default"`` (worn like the default headset: only the cameras differ).
         domain: ``"default"`` or ``"shifted"`` appearance for the non-shifted splits.
@@ -79,15 +97,41 @@ class SyntheticConfig:
     headset_b_train_sequences: int = 4
     headset_b_test_sequences: int = 2
     headset_b_val_sequences: int = 0
+    held_out_sequences: int = 0
     rig: str = "default"
     headset_b_mount: str = "headset-b"
     domain: str = "default"
     channels: int = 1
     seed: int = 0
     cache: bool = True
+    motion_kinds: str = "classic"
+    held_out_kinds: tuple[str, ...] = ()
+    motion_dir: str | None = None
+    motion_ratio: float = 0.5
+    motion_splits: tuple[str, ...] = ("train", "val", "unlabeled")
+    amc_fps: float = CMU_FPS
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "image_size", tuple(int(s) for s in self.image_size))
+        object.__setattr__(self, "held_out_kinds", tuple(self.held_out_kinds))
+        object.__setattr__(self, "motion_splits", tuple(self.motion_splits))
+        if not 0.0 <= self.motion_ratio <= 1.0:
+            raise ValueError(f"motion_ratio must be in [0, 1], got {self.motion_ratio}")
+        bad_splits = [s for s in self.motion_splits if s not in SPLITS]
+        if bad_splits:
+            raise ValueError(f"motion_splits names unknown splits {bad_splits}; known: {list(SPLITS)}")
+        if self.amc_fps <= 0:
+            raise ValueError(f"amc_fps must be > 0, got {self.amc_fps}")
+        if self.motion_dir is not None:
+            find_motion_files(self.motion_dir)  # a missing or empty folder fails here, not mid-training
+        known = all_kinds()
+        unknown = [k for k in (*self._repertoire(), *self.held_out_kinds) if k not in known]
+        if unknown:
+            raise ValueError(f"unknown motion kinds {unknown}; known: {list(known)}")
+        if self.held_out_sequences and not self.held_out_kinds:
+            raise ValueError("held_out_sequences > 0 needs held_out_kinds (the kinds the held_out split is made of)")
+        if self.held_out_kinds and not set(self._repertoire()) - set(self.held_out_kinds):
+            raise ValueError(f"held_out_kinds {list(self.held_out_kinds)} leave no kind to train on")
         if self.clip_len < 1 or self.stride < 1:
             raise ValueError(f"clip_len and stride must be >= 1, got {self.clip_len}, {self.stride}")
         if self.sequence_length < self.clip_len:
@@ -98,6 +142,21 @@ class SyntheticConfig:
         get_rig(self.rig, self.image_size, self.channels)  # validates rig name, size and channels
         get_mount(self.headset_b_mount)
         get_style(self.domain)
+
+    def _repertoire(self) -> tuple[str, ...]:
+        if self.motion_kinds == "classic":
+            return ACTIVITIES
+        if self.motion_kinds == "wide":
+            return all_kinds()
+        return tuple(k.strip() for k in self.motion_kinds.split(",") if k.strip())
+
+    def kinds_of(self, split: str) -> tuple[str, ...] | None:
+        """The motion kinds of ``split``'s sequences; None = the classic default (bit-identical to before)."""
+        if split == "held_out":
+            return self.held_out_kinds
+        if self.motion_kinds == "classic" and not self.held_out_kinds:
+            return None
+        return tuple(k for k in self._repertoire() if k not in self.held_out_kinds)
 
     def num_sequences(self, split: str) -> int:
         """Number of sequences of a split."""
@@ -179,8 +238,18 @@ class SyntheticEgoDataset(Dataset):
         if index not in self._motions:
             subject_seed, motion_seed, _ = sequence_seeds(self.cfg, self.split, index)
             subject = sample_subject(subject_seed)
-            self._motions[index] = (subject, generate_motion(motion_seed, self.cfg.sequence_length, subject))
+            rng = np.random.default_rng([motion_seed, 11])
+            if self._from_files() and rng.uniform() < self.cfg.motion_ratio:
+                library = motion_library(self.cfg.motion_dir, self.cfg.amc_fps)
+                motion = library.motion(rng, subject, self.cfg.sequence_length)
+            else:
+                motion = generate_motion(motion_seed, self.cfg.sequence_length, subject,
+                                         activities=self.cfg.kinds_of(self.split))
+            self._motions[index] = (subject, motion)
         return self._motions[index]
+
+    def _from_files(self) -> bool:
+        return self.cfg.motion_dir is not None and self.cfg.motion_ratio > 0 and self.split in self.cfg.motion_splits
 
     def _render(self, index: int, start: int, stop: int) -> EgoBatch:
         subject, motion = self._motion(index)

@@ -53,7 +53,7 @@ from epfv2_zoo.geometry.transforms import apply_transform, invert_transform
 Tensor = torch.Tensor
 
 #: Synthetic split -> key of the official splits file.
-OFFICIAL_SPLIT = {"train": "train", "val": "validation", "test": "test", "shifted": "test",
+OFFICIAL_SPLIT = {"train": "train", "val": "validation", "test": "test", "shifted": "test", "held_out": "test",
                   "headset_b_train": "train", "headset_b_val": "validation", "headset_b_test": "test"}
 OFFICIAL_KEYS = ("train", "validation", "test")
 JPEG_QUALITY = 95

@@ -5,7 +5,8 @@ Conventions:
 * World: y-up, metres, floor at ``y = 0``. Body frame (the skeleton's rest frame): x = left, y = up,
   z = forward. Joint frames at rest are parallel to the body frame (see :mod:`epfv2_zoo.body.skeleton`),
   so the head joint's global frame is the *head frame* (x left, y up, z forward).
-* A motion is a sequence of *activity segments* (:data:`ACTIVITIES`), each a function of time giving
+* A motion is a sequence of *activity segments* (:data:`ACTIVITIES`, the classic default, or any of
+  :data:`ALL_KINDS` with :mod:`epfv2_zoo.data.synthetic.motion_kinds`' wider repertoire), each a function of time giving
   anatomical angles (:data:`ANGLE_NAMES`, degrees, left/right limbs mirror-symmetric). Consecutive
   segments cross-fade with smoothstep weights that sum to one. Angles are then compensated (hip flexion
   is written relative to the vertical, so pelvis tilt is added back), clamped to :data:`ANGLE_LIMITS`
@@ -84,8 +85,10 @@ class Motion:
         local_rotations: ``(T, 26, 3, 3)`` local joint rotations (FK convention of :mod:`epfv2_zoo.body.fk`).
         global_rotations: ``(T, 26, 3, 3)`` joint orientations in the world.
         world_from_root: ``(T, 4, 4)`` the FK ``root_transform`` (heading about y and translation).
-        joint_angles: ``(T, len(ANGLE_NAMES))`` the clamped local anatomical angles (degrees).
-        activity: ``(T,)`` long, index into :data:`ACTIVITIES` of the dominant segment per frame.
+        joint_angles: ``(T, len(ANGLE_NAMES))`` the clamped local anatomical angles (degrees); ``None`` for
+            motion from files (:mod:`~epfv2_zoo.data.synthetic.mocap`).
+        activity: ``(T,)`` long, index into :func:`all_kinds` of the dominant segment per frame
+            (:func:`mocap_kind_index` for motion from files).
         bone_scales: ``(26,)`` the subject's bone scales.
         fps: frames per second.
     """
@@ -95,7 +98,7 @@ class Motion:
     local_rotations: Tensor
     global_rotations: Tensor
     world_from_root: Tensor
-    joint_angles: Tensor
+    joint_angles: Tensor | None
     activity: Tensor
     bone_scales: Tensor
     fps: float = FPS
@@ -106,8 +109,9 @@ class Motion:
 
     @property
     def activity_names(self) -> list[str]:
-        """Per-frame activity names."""
-        return [ACTIVITIES[i] for i in self.activity.tolist()]
+        """Per-frame activity names (:data:`MOCAP_KIND` for motion from files)."""
+        names = (*all_kinds(), MOCAP_KIND)
+        return [names[i] for i in self.activity.tolist()]
 
 
 # ----------------------------------------------------------------------------------- time profiles
@@ -449,34 +453,66 @@ def _root_translation(body_contacts: np.ndarray, heading: np.ndarray, start_xz: 
 
 
 # ----------------------------------------------------------------------------------- public API
+#: The activity name of motion from files.
+MOCAP_KIND = "mocap"
+
+
+def mocap_kind_index() -> int:
+    """The :attr:`Motion.activity` index of motion from files (after every procedural kind)."""
+    return len(all_kinds())
+
+
+def all_kinds() -> tuple[str, ...]:
+    """Every motion kind: the classic :data:`ACTIVITIES`, then the wider repertoire's (their activity indices)."""
+    from epfv2_zoo.data.synthetic.motion_kinds import WIDE_KINDS
+
+    return ACTIVITIES + WIDE_KINDS
+
+
+def _catalogue() -> tuple[tuple[str, ...], tuple[float, ...], dict, dict]:
+    """(names, draw weights, segment functions, minimum seconds) of every kind."""
+    from epfv2_zoo.data.synthetic import motion_kinds as wide
+
+    return (ACTIVITIES + wide.WIDE_KINDS, ACTIVITY_WEIGHTS + wide.WIDE_WEIGHTS, {**_SEGMENTS, **wide.WIDE_SEGMENTS},
+            {**_MIN_SECONDS, **wide.WIDE_MIN_SECONDS})
+
+
 def _schedule(rng: np.random.Generator, num_frames: int,
               activities: Sequence[str] | None = None) -> list[tuple[str, int, int]]:
     """Segments ``(activity, start frame, length)`` covering ``num_frames``, drawn from ``activities``
-    (default: all, with :data:`ACTIVITY_WEIGHTS`)."""
+    (default: the classic :data:`ACTIVITIES`) with their draw weights."""
+    known, all_weights, _, min_seconds = _catalogue()
     names = tuple(activities) if activities is not None else ACTIVITIES
-    unknown = [a for a in names if a not in ACTIVITIES]
+    unknown = [a for a in names if a not in known]
     if unknown or not names:
-        raise ValueError(f"activities must be a non-empty subset of {ACTIVITIES}, got {list(names)}")
-    weights = np.array([ACTIVITY_WEIGHTS[ACTIVITIES.index(a)] for a in names])
+        raise ValueError(f"activities must be a non-empty subset of {known}, got {list(names)}")
+    weights = np.array([all_weights[known.index(a)] for a in names])
     out, start = [], 0
     while start < num_frames:
         name = names[rng.choice(len(names), p=weights / weights.sum())]
-        seconds = max(rng.uniform(2.0, 5.0), _MIN_SECONDS.get(name, 0.0))
+        seconds = max(rng.uniform(2.0, 5.0), min_seconds.get(name, 0.0))
         length = int(round(seconds * FPS))
         out.append((name, start, length))
         start += length
     return out
 
 
-def blend_segments(rng: np.random.Generator, num_frames: int,
-                   activities: Sequence[str] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cross-faded anatomical angles ``(T, P)`` (degrees), turn rate ``(T,)`` (rad/frame) and the dominant
-    activity index ``(T,)`` for a random segment schedule over ``activities`` (default: all)."""
+#: Whole-body curves a segment may add (:mod:`epfv2_zoo.data.synthetic.motion_kinds`): m, degrees, degrees.
+EXTRAS = ("lift", "pitch", "roll")
+
+
+def blend_segments(rng: np.random.Generator, num_frames: int, activities: Sequence[str] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """Cross-faded anatomical angles ``(T, P)`` (degrees), turn rate ``(T,)`` (rad/frame), the dominant activity
+    index ``(T,)`` (into :func:`all_kinds`) and the cross-faded whole-body curves ``{lift, pitch, roll}`` ``(T,)``
+    for a random segment schedule over ``activities`` (default: the classic ones)."""
+    known, _, segments, _ = _catalogue()
     schedule = _schedule(rng, num_frames, activities)
     frames = np.arange(num_frames, dtype=np.float64)
     half = _BLEND_FRAMES / 2.0
     total = np.zeros((num_frames, len(ANGLE_NAMES)))
     rate = np.zeros(num_frames)
+    extras = {k: np.zeros(num_frames) for k in EXTRAS}
     weights = []
     for k, (name, start, length) in enumerate(schedule):
         rise = _ramp((frames - (start - half)) / _BLEND_FRAMES) if k > 0 else np.ones(num_frames)
@@ -484,14 +520,32 @@ def blend_segments(rng: np.random.Generator, num_frames: int,
             else np.ones(num_frames)
         w = rise * fall
         tau = (frames - start) / FPS
-        angles, turn = _SEGMENTS[name](rng, tau, length / FPS)
+        angles, turn, *more = segments[name](rng, tau, length / FPS)
         total += w[:, None] * angles
         rate += w * turn / FPS
+        for key, curve in (more[0] if more else {}).items():
+            extras[key] += w * curve
         weights.append(w)
     w_all = np.stack(weights)  # (K, T); sums to one by construction
-    names = [ACTIVITIES.index(n) for n, _, _ in schedule]
+    names = [known.index(n) for n, _, _ in schedule]
     activity = np.array(names)[w_all.argmax(0)]
-    return total / w_all.sum(0)[:, None], rate / w_all.sum(0), activity
+    norm = w_all.sum(0)
+    return total / norm[:, None], rate / norm, activity, {k: v / norm for k, v in extras.items()}
+
+
+def _tilt(body_positions: Tensor, body_rotations: Tensor, pitch: np.ndarray, roll: np.ndarray
+          ) -> tuple[Tensor, Tensor, Tensor]:
+    """The body turned about its pelvis by ``R_x(pitch) @ R_y(roll)`` (degrees, body frame): lying and crawling.
+
+    Returns the turned positions and rotations, and the turn as a ``(T, 4, 4)`` transform of the body frame
+    (to compose into the FK root transform)."""
+    rot = torch.from_numpy(axis_rotation(0, pitch) @ axis_rotation(1, roll)).to(body_positions)  # (T, 3, 3)
+    pivot = body_positions[:, 10]
+    turn = torch.eye(4, dtype=body_positions.dtype).repeat(len(rot), 1, 1)
+    turn[:, :3, :3] = rot
+    turn[:, :3, 3] = pivot - (rot @ pivot.unsqueeze(-1)).squeeze(-1)
+    positions = (rot[:, None] @ body_positions.unsqueeze(-1)).squeeze(-1) + turn[:, None, :3, 3]
+    return positions, rot[:, None] @ body_rotations, turn
 
 
 def foot_clearance(subject: Subject) -> float:
@@ -508,7 +562,9 @@ def generate_motion(seed: int, num_frames: int = 180, subject: Subject | None = 
         seed: the random seed (segment schedule, angle curves, start position and heading).
         num_frames: T, at :data:`FPS` (30).
         subject: the body (bone scales, foot radius); ``None`` = ``sample_subject(seed)``.
-        activities: restrict the segments to these :data:`ACTIVITIES` (default: all).
+        activities: the kinds to draw segments from: any of :func:`all_kinds` (default: the classic
+            :data:`ACTIVITIES`, the motions the bundled weights were trained on). A set with any wider kind also
+            turns on the whole-body tilt and the wider floor contacts (module :mod:`motion_kinds`).
 
     Returns:
         :class:`Motion` in the world frame (y-up, metres, floor ``y = 0``).
@@ -517,22 +573,36 @@ def generate_motion(seed: int, num_frames: int = 180, subject: Subject | None = 
         raise ValueError(f"num_frames must be >= 2, got {num_frames}")
     subject = subject if subject is not None else sample_subject(seed)
     rng = np.random.default_rng([int(seed), 7])
-    angles, rate, activity = blend_segments(rng, num_frames, activities)
+    angles, rate, activity, extras = blend_segments(rng, num_frames, activities)
     angles = local_angles(angles)
     local = torch.from_numpy(local_rotations_from_angles(angles))
     scales = subject.bone_scales.to(torch.float64)
     body = forward_kinematics(EGOBODY3M_SKELETON, local, scales)
+    body_positions, body_rotations = body.positions, body.global_rotations
+    wide = activities is not None and any(a not in ACTIVITIES for a in activities)
+    if wide:  # the wider repertoire: whole-body tilt, and the body resting on whatever touches the floor
+        from epfv2_zoo.data.synthetic.motion_kinds import WIDE_CONTACT_JOINTS
+
+        body_positions, body_rotations, turn = _tilt(body_positions, body_rotations, extras["pitch"], extras["roll"])
+        contact_joints = WIDE_CONTACT_JOINTS
+    else:
+        contact_joints = CONTACT_JOINTS
     heading = rng.uniform(-np.pi, np.pi) + np.concatenate([[0.0], np.cumsum(rate[:-1])])
     clearance = foot_clearance(subject)
-    contacts = body.positions[:, list(CONTACT_JOINTS)].numpy()
+    contacts = body_positions[:, list(contact_joints)].numpy()
     trans = _root_translation(contacts, heading, rng.uniform(-1.0, 1.0, size=2), clearance)
+    if wide:  # the smoothing of fast contact changes (running, jumping) must not sink a contact into the floor
+        trans[:, 1] = np.maximum(trans[:, 1], clearance - contacts[..., 1].min(-1))
+    trans[:, 1] += extras["lift"]
     world_from_root = torch.zeros(num_frames, 4, 4, dtype=torch.float64)
     world_from_root[:, :3, :3] = torch.from_numpy(_yaw_matrices(heading))
     world_from_root[:, :3, 3] = torch.from_numpy(trans)
     world_from_root[:, 3, 3] = 1.0
     rot = world_from_root[:, None, :3, :3]
-    joints = (rot @ body.positions.unsqueeze(-1)).squeeze(-1) + world_from_root[:, None, :3, 3]
-    glob = rot @ body.global_rotations
+    joints = (rot @ body_positions.unsqueeze(-1)).squeeze(-1) + world_from_root[:, None, :3, 3]
+    if wide:  # the FK root transform includes the tilt: FK(local_rotations, scales, world_from_root) = joints
+        world_from_root = world_from_root @ turn
+    glob = rot @ body_rotations
     world_from_head = torch.zeros(num_frames, 4, 4, dtype=torch.float64)
     world_from_head[:, :3, :3] = glob[:, 0]
     world_from_head[:, :3, 3] = joints[:, 0]
