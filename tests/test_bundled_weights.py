@@ -117,3 +117,21 @@ def test_evaluate_command_writes_the_publishable_metrics_file(empty_cache, tmp_p
     assert data["command"] == f"epfv2 evaluate {NAME} --test-sequences 1" and data["split"] == "test"
     assert set(data["baselines"]) == {"blank images", "another clip's images", "mean training pose"}
     assert "1 held-out subjects" in data["dataset"] and not any(k.endswith("_expected") for k in data["values"])
+
+
+def test_evaluate_on_held_out_motion_kinds(empty_cache, tmp_path, capsys):
+    from epfv2_zoo.cli import main
+
+    out = tmp_path / "held_out.json"
+    argv = ["evaluate", NAME, "--split", "held_out", "--motion-kinds", "wide", "--held-out-kinds", "crawl,jump",
+            "--test-sequences", "1", "--no-progress", "--out", str(out)]
+    assert main(argv) == 0
+    data = json.loads(out.read_text())
+    assert data["split"] == "held_out" and "motion kinds crawl, jump only" in data["dataset"]
+    assert data["command"] == (f"epfv2 evaluate {NAME} --split held_out --motion-kinds wide "
+                               "--held-out-kinds crawl,jump --test-sequences 1")
+    # the bundled model never saw crawling or jumping, and still beats the mean training pose on them
+    assert data["values"]["mpjpe"] < data["baselines"]["mean training pose"]["mpjpe"]
+    capsys.readouterr()
+    assert main(["evaluate", NAME, "--split", "held_out", "--no-progress"]) == 2
+    assert "--held-out-kinds" in capsys.readouterr().err

@@ -26,6 +26,14 @@ MADE_EXPLICIT = {"trainer.logger": (None, True), "trainer.log_every_n_steps": (N
 CALLBACKS = ["epfv2_zoo.train.callbacks.LearningRate", "epfv2_zoo.train.callbacks.Throughput",
              "epfv2_zoo.train.callbacks.RunCheckpoint"]
 PREDICT_ONLY = "synthetic_pseudo_label"
+#: Synthetic data-config fields added after the snapshot, at their defaults (the same data as before).
+NEW_DATA_FIELDS = {"motion_kinds": "classic", "held_out_kinds": [], "held_out_sequences": 0, "motion_dir": None,
+                   "motion_ratio": 0.5, "motion_splits": ["train", "val", "unlabeled"], "amc_fps": 120.0}
+#: Recipes added after the snapshot: {recipe: (the recipe it is based on, the keys it changes)}.
+ADDED = {name: (name.removesuffix("_wide"), {"data.init_args.config.motion_kinds": "wide",
+                                              "data.init_args.config.held_out_kinds": ["crawl", "jump"],
+                                              "data.init_args.config.held_out_sequences": 8})
+         for name in ("synthetic_heatmap_wide", "synthetic_small_wide")}
 
 
 def _flat(d, prefix=""):
@@ -45,13 +53,32 @@ def _print_config(name: str, *extra: str) -> dict:
 
 
 def test_the_snapshot_covers_every_recipe():
-    assert sorted(BEFORE) == list_recipes()
+    assert sorted([*BEFORE, *ADDED]) == list_recipes()
 
 
-@pytest.mark.parametrize("name", list_recipes())
+def _with_new_data_fields(flat: dict) -> dict:
+    if "data.init_args.config.image_size" in flat and "data.init_args.config.motion_kinds" not in flat:
+        flat = {**flat, **{f"data.init_args.config.{k}": v for k, v in NEW_DATA_FIELDS.items()}}
+    return flat
+
+
+@pytest.mark.parametrize("name", sorted(ADDED))
+def test_added_recipe_is_its_base_with_the_stated_changes(name):
+    base, changes = ADDED[name]
+    before, after = _flat(_print_config(base)), _flat(_print_config(name))
+    derived = {"trainer.default_root_dir": f"runs/{name}", "model.init_args.recipe": name}
+    if "model.init_args.encoder_from" in before:
+        derived["model.init_args.encoder_from"] = "runs/synthetic_heatmap_wide/checkpoints/last.ckpt"
+    for key, value in {**changes, **derived}.items():
+        assert after.pop(key) == value, key
+        before.pop(key)
+    assert after == before
+
+
+@pytest.mark.parametrize("name", sorted(BEFORE))
 def test_composed_recipe_equals_its_former_effective_config(name):
     now = _print_config(name)
-    before, after = _flat({k: v for k, v in BEFORE[name].items()}), _flat(now)
+    before, after = _with_new_data_fields(_flat({k: v for k, v in BEFORE[name].items()})), _flat(now)
     before = {k: v for k, v in before.items() if not k.startswith("trainer.callbacks")}
     after = {k: v for k, v in after.items() if not k.startswith("trainer.callbacks")}
     for key, (old, new) in MADE_EXPLICIT.items():

@@ -44,7 +44,8 @@ FAST_DEV_RUN = {
 #: the DINOv3 teachers (ViT-B/L): the same code path as epfv2-dinov3-s in tests/test_model.py; run with `-m large`.
 LARGE = {name: ("smoke_data", {**SIZE, "backbone__pretrained": False}, ["--trainer.precision", "32-true"])
          for name in ("egobody3m_dinov3_b_teacher", "egobody3m_dinov3_l_teacher")}
-OWN_TESTS = {"synthetic_heatmap", "heatmap_pretrain_r18", "synthetic_pseudo_label", "synthetic_als_offline_r18"}
+OWN_TESTS = {"synthetic_heatmap", "heatmap_pretrain_r18", "synthetic_pseudo_label", "synthetic_als_offline_r18",
+             "synthetic_heatmap_wide", "synthetic_small_wide"}
 
 
 def test_every_recipe_is_covered():
@@ -83,18 +84,37 @@ def published(tmp_path_factory):
     return out
 
 
+#: A tiny run of a recipe on its own data config (its motion repertoire kept): one step, 2-frame sequences.
+TINY_RUN = ["--trainer.fast_dev_run", "true", "--trainer.logger", "false", "--trainer.enable_progress_bar", "false",
+            "--data.init_args.config.sequence_length", "2", "--data.init_args.config.clip_len", "2",
+            "--data.init_args.config.train_sequences", "1", "--data.init_args.config.val_sequences", "1",
+            "--data.init_args.config.test_sequences", "0", "--data.init_args.batch_size", "2"]
+
+
+def _heatmap_stage(recipe: str, root: Path) -> str:
+    assert main(["fit", "--config", str(RECIPES_DIR / f"{recipe}.yaml"), "--trainer.default_root_dir", str(root),
+                 "--model.init_args.head_channels", "16", *TINY_RUN]) == 0
+    return str(root / "checkpoints" / "last.ckpt")
+
+
 @pytest.fixture(scope="module")
 def heatmap_encoder(tmp_path_factory):
     """A heatmap pre-training checkpoint of epfv2-tiny at 64x96 from recipes/synthetic_heatmap.yaml (one step): the
     first stage of the two-stage synthetic_small recipe."""
-    root = tmp_path_factory.mktemp("heatmap")
-    assert main(["fit", "--config", str(RECIPES_DIR / "synthetic_heatmap.yaml"), "--trainer.fast_dev_run", "true",
-          "--trainer.default_root_dir", str(root),
-          "--trainer.logger", "false", "--trainer.enable_progress_bar", "false", "--model.init_args.head_channels", "16",
-          "--data.init_args.config.sequence_length", "2", "--data.init_args.config.train_sequences", "1",
-          "--data.init_args.config.val_sequences", "1", "--data.init_args.config.test_sequences", "0",
-          "--data.init_args.batch_size", "2"]) == 0
-    return str(root / "checkpoints" / "last.ckpt")
+    return _heatmap_stage("synthetic_heatmap", tmp_path_factory.mktemp("heatmap"))
+
+
+def test_wide_motion_recipes_run_both_stages_on_their_own_motion(tmp_path):
+    """synthetic_heatmap_wide then synthetic_small_wide, each one step on the wide motion it states."""
+    encoder = _heatmap_stage("synthetic_heatmap_wide", tmp_path / "heatmap")
+    assert main(["fit", "--config", str(RECIPES_DIR / "synthetic_small_wide.yaml"), "--model.init_args.encoder_from",
+                 encoder, "--trainer.default_root_dir", str(tmp_path / "small"), *TINY_RUN]) == 0
+    from epfv2_zoo.hub.publish import read_checkpoint
+
+    ckpt = read_checkpoint(tmp_path / "small" / "checkpoints" / "last.ckpt")
+    data = yaml.safe_load(ckpt.run_config)["data"]["init_args"]["config"]
+    assert ckpt.recipe == "synthetic_small_wide"
+    assert data["motion_kinds"] == "wide" and data["held_out_kinds"] == ["crawl", "jump"]
 
 
 def _run(name: str, spec, published, tmp_path, request=None):

@@ -1,7 +1,8 @@
 """Score weights on the synthetic benchmark: the model's test metrics beside the floors it must be read against.
 
 For a model and the synthetic data config of its recipe (:func:`synthetic_config_of_recipe`), :func:`evaluate_synthetic`
-measures on the test split (cm, headset frame):
+measures on the test split, or on the ``held_out`` split of motion kinds the training split never contains
+(cm, headset frame):
 
 * the model with its own images (MPJPE, MPJVE, PA-MPJPE, per part, uncertainty calibration);
 * the image probes (``epfv2_zoo.train.baseline.image_probe_metrics``): every pixel set to the clip's mean intensity
@@ -65,27 +66,48 @@ def synthetic_config_of_recipe(recipe: str | Path) -> tuple[Any, int]:
     return SyntheticConfig(**(init.get("config") or {})), int(init.get("eval_batch_size", 8))
 
 
+def with_motion(data_cfg: Any, motion_kinds: str | None = None, held_out_kinds: tuple[str, ...] | None = None,
+                held_out_sequences: int | None = None) -> Any:
+    """``data_cfg`` with another motion repertoire and held-out kinds (``None`` keeps the config's)."""
+    changes: dict[str, Any] = {}
+    if motion_kinds is not None:
+        changes["motion_kinds"] = motion_kinds
+    if held_out_kinds is not None:
+        changes["held_out_kinds"] = tuple(held_out_kinds)
+    if held_out_sequences is not None:
+        changes["held_out_sequences"] = held_out_sequences
+    return dataclasses.replace(data_cfg, **changes)
+
+
 def evaluate_synthetic(model: Any, data_cfg: Any, *, recipe: str | None = None, test_sequences: int | None = None,
-                       batch_size: int = 8, units: str = "cm", progress: bool = True) -> Evaluation:
-    """Measure ``model`` (an ``EPFv2``) on the synthetic test split of ``data_cfg`` (module docstring).
+                       batch_size: int = 8, units: str = "cm", progress: bool = True, split: str = "test") -> Evaluation:
+    """Measure ``model`` (an ``EPFv2``) on the synthetic ``split`` of ``data_cfg`` (module docstring).
 
     Args:
         model: the network (put in eval mode for the measurement, restored after).
-        data_cfg: the :class:`~epfv2_zoo.data.synthetic.SyntheticConfig` the model was trained with.
+        data_cfg: the :class:`~epfv2_zoo.data.synthetic.SyntheticConfig` the model was trained with
+            (:func:`with_motion` to change its motion repertoire).
         recipe: the recipe's name, for the dataset description.
-        test_sequences: evaluate on the first N test sequences only (default: the config's).
+        test_sequences: evaluate on the first N sequences of the split only (default: the config's).
         batch_size: clips per forward.
         units: "cm" (EgoBody3M convention) or "mm".
         progress: show a progress bar over the batches.
+        split: ``"test"`` or ``"held_out"`` (needs ``data_cfg.held_out_kinds``).
     """
     from epfv2_zoo.data.synthetic import SyntheticEgoDataset
     from epfv2_zoo.train.baseline import image_probe_metrics, mean_pose_metrics
 
+    if split not in ("test", "held_out"):
+        raise ValueError(f"split must be 'test' or 'held_out', got {split!r}")
+    if split == "held_out" and not data_cfg.held_out_kinds:
+        raise ValueError("the held_out split needs held-out motion kinds (--held-out-kinds crawl,jump)")
+    if split == "held_out" and not data_cfg.held_out_sequences:
+        data_cfg = dataclasses.replace(data_cfg, held_out_sequences=data_cfg.test_sequences)
     if test_sequences is not None:
         if not 1 <= test_sequences:
             raise ValueError(f"test_sequences must be >= 1, got {test_sequences}")
-        data_cfg = dataclasses.replace(data_cfg, test_sequences=test_sequences)
-    test, train = SyntheticEgoDataset(data_cfg, "test"), SyntheticEgoDataset(data_cfg, "train")
+        data_cfg = dataclasses.replace(data_cfg, **{f"{split}_sequences": test_sequences})
+    test, train = SyntheticEgoDataset(data_cfg, split), SyntheticEgoDataset(data_cfg, "train")
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -96,13 +118,21 @@ def evaluate_synthetic(model: Any, data_cfg: Any, *, recipe: str | None = None, 
                                uncertainty=model.uncertainty_head is not None, progress=bar)
     mean_pose = mean_pose_metrics(train, test, model.skeleton, units=units)
     base = {BLANK: rows["blank"], OTHER: rows["other_clip"], MEAN_POSE: mean_pose}
-    n = data_cfg.test_sequences
-    dataset = (f"the synthetic rig's test split ({n} held-out subjects and motions, {len(test)} clips of "
-               f"{data_cfg.clip_len} frames at {data_cfg.image_size[0]}x{data_cfg.image_size[1]}, data seed "
+    n = data_cfg.num_sequences(split)
+    kinds = data_cfg.kinds_of(split)
+    if split == "held_out":
+        motion = f"motion kinds {', '.join(kinds)} only, "
+    elif kinds is None:  # the classic default: described as before the motion repertoire could change
+        motion = ""
+    else:
+        motion = f"{data_cfg.motion_kinds} motion" + (
+            f" without {', '.join(data_cfg.held_out_kinds)}" if data_cfg.held_out_kinds else "") + ", "
+    dataset = (f"the synthetic rig's {split} split ({n} held-out subjects and motions, {motion}{len(test)} clips "
+               f"of {data_cfg.clip_len} frames at {data_cfg.image_size[0]}x{data_cfg.image_size[1]}, data seed "
                f"{data_cfg.seed}" + (f", recipe {recipe}" if recipe else "") + "), headset frame")
     return Evaluation(dataset=dataset, values=report_ids(rows["real"]),
                       baselines={k: {i: v for i, v in report_ids(r).items() if i in BASELINE_IDS}
-                                 for k, r in base.items()}, units=units)
+                                 for k, r in base.items()}, units=units, split=split)
 
 
 def table(evaluation: Evaluation) -> str:

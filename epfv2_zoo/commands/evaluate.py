@@ -1,5 +1,8 @@
 """``epfv2 evaluate WEIGHTS``: score weights on the synthetic test split beside the blank-image probe and the mean pose.
 
+``--split held_out --held-out-kinds crawl,jump`` scores motion kinds the training split never held instead
+(``--motion-kinds wide`` also changes the repertoire of the test and training splits).
+
 ``WEIGHTS`` is a weight name (``epfv2-small-synth``), ``hf-hub:org/repo[@rev]``, a repo folder, or a training
 checkpoint (``.ckpt``). The data come from the recipe it was trained with (``config.json``'s ``training.recipe``, or
 ``--recipe``), which must train on the synthetic rig. Prints one table (cm, headset frame) and, with ``--out``,
@@ -19,7 +22,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--recipe", default=None,
                         help="recipe (name or file) whose synthetic data to use (default: the one it was trained with)")
     parser.add_argument("--test-sequences", type=int, default=None,
-                        help="evaluate on the first N test sequences (default: the recipe's)")
+                        help="evaluate on the first N sequences of the split (default: the recipe's test count)")
+    parser.add_argument("--split", choices=("test", "held_out"), default="test",
+                        help="the test split, or the held_out split of --held-out-kinds (default: test)")
+    parser.add_argument("--motion-kinds", default=None,
+                        help="motion repertoire of the data: classic, wide or a comma list (default: the recipe's)")
+    parser.add_argument("--held-out-kinds", default=None,
+                        help="comma list of motion kinds left out of training and making up the held_out split "
+                             "(default: the recipe's)")
     parser.add_argument("--batch-size", type=int, default=None, help="clips per forward (default: the recipe's)")
     parser.add_argument("--out", default=None, help="write the rows as JSON (the --metrics-file of epfv2 publish)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -46,18 +56,23 @@ def load_weights(target: str):
 
 
 def run(args: argparse.Namespace) -> int:
-    from epfv2_zoo.bench.evaluate import evaluate_synthetic, synthetic_config_of_recipe, table
+    from epfv2_zoo.bench.evaluate import evaluate_synthetic, synthetic_config_of_recipe, table, with_motion
 
     model, trained_with = load_weights(args.weights)
     recipe = args.recipe or trained_with
     if recipe is None:
         raise ValueError(f"{args.weights} records no training recipe: pass --recipe")
     data_cfg, eval_batch = synthetic_config_of_recipe(recipe)
+    held_out = None if args.held_out_kinds is None else tuple(k.strip() for k in args.held_out_kinds.split(",") if k.strip())
+    data_cfg = with_motion(data_cfg, args.motion_kinds, held_out)
     evaluation = evaluate_synthetic(model, data_cfg, recipe=recipe, test_sequences=args.test_sequences,
-                                    batch_size=args.batch_size or eval_batch, progress=not args.no_progress)
+                                    batch_size=args.batch_size or eval_batch, progress=not args.no_progress,
+                                    split=args.split)
+    options = [("--recipe", args.recipe), ("--split", None if args.split == "test" else args.split),
+               ("--motion-kinds", args.motion_kinds), ("--held-out-kinds", args.held_out_kinds),
+               ("--test-sequences", args.test_sequences)]
     evaluation.command = " ".join(["epfv2 evaluate", shlex.quote(args.weights)]
-                                  + (["--recipe", shlex.quote(args.recipe)] if args.recipe else [])
-                                  + ([f"--test-sequences {args.test_sequences}"] if args.test_sequences else []))
+                                  + [f"{flag} {shlex.quote(str(value))}" for flag, value in options if value])
     print(f"{args.weights} on {evaluation.dataset}:")
     print(table(evaluation))
     if args.out:
