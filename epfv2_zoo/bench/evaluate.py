@@ -80,7 +80,8 @@ def with_motion(data_cfg: Any, motion_kinds: str | None = None, held_out_kinds: 
 
 
 def evaluate_synthetic(model: Any, data_cfg: Any, *, recipe: str | None = None, test_sequences: int | None = None,
-                       batch_size: int = 8, units: str = "cm", progress: bool = True, split: str = "test") -> Evaluation:
+                       batch_size: int = 8, units: str = "cm", progress: bool = True,
+                       split: str = "test") -> Evaluation:
     """Measure ``model`` (an ``EPFv2``) on the synthetic ``split`` of ``data_cfg`` (module docstring).
 
     Args:

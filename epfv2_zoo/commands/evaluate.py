@@ -63,7 +63,9 @@ def run(args: argparse.Namespace) -> int:
     if recipe is None:
         raise ValueError(f"{args.weights} records no training recipe: pass --recipe")
     data_cfg, eval_batch = synthetic_config_of_recipe(recipe)
-    held_out = None if args.held_out_kinds is None else tuple(k.strip() for k in args.held_out_kinds.split(",") if k.strip())
+    held_out = None
+    if args.held_out_kinds is not None:
+        held_out = tuple(k.strip() for k in args.held_out_kinds.split(",") if k.strip())
     data_cfg = with_motion(data_cfg, args.motion_kinds, held_out)
     evaluation = evaluate_synthetic(model, data_cfg, recipe=recipe, test_sequences=args.test_sequences,
                                     batch_size=args.batch_size or eval_batch, progress=not args.no_progress,

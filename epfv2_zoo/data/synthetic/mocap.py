@@ -130,12 +130,11 @@ def retarget(positions: Tensor, source: str = "positions", iterations: int = 40)
     if fit.mean_error > MAX_FIT_ERROR:
         raise ValueError(f"{source}: the 26-joint body fits the file's joints only to {fit.mean_error * 100:.1f} cm "
                          f"on average (> {MAX_FIT_ERROR * 100:.0f} cm): check the joint map")
-    scales = fit.bone_scales[0]
-    odd = [n for n, s in zip(EGOBODY3M_SKELETON.joint_names, scales.tolist())
-           if not 1.0 / MAX_BONE_SCALE <= s <= MAX_BONE_SCALE]
+    odd = {n: round(s, 2) for n, s in zip(EGOBODY3M_SKELETON.joint_names, fit.bone_scales[0].tolist())
+           if not 1.0 / MAX_BONE_SCALE <= s <= MAX_BONE_SCALE}
     if odd:
-        raise ValueError(f"{source}: the bones to {odd} come out {[round(float(scales[EGOBODY3M_SKELETON.joint_names.index(n)]), 2) for n in odd]} "
-                         "times the template's: check the joint map and the file's units")
+        raise ValueError(f"{source}: the bones to {list(odd)} come out {list(odd.values())} times the template's: "
+                         "check the joint map and the file's units")
     return RetargetedClip(local_rotations=fit.local_rotations.float(),
                           root_rotation=fit.root_transform[:, :3, :3].float(),
                           pelvis=fit.positions[:, _ROOT].float(), bone_scales=fit.bone_scales[0].float(),

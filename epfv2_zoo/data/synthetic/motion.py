@@ -69,8 +69,8 @@ _HIGH = np.array([ANGLE_LIMITS[n][1] for n in ANGLE_NAMES], dtype=np.float64)
 CONTACT_JOINTS = (18, 19, 24, 25)
 _FOOT_LOCK_TEMPERATURE = 0.01   # m: soft weighting of the contact points by height
 _FOOT_LOCK_SPEED = 0.01        # m/frame: ... and by horizontal speed relative to the body
-_FLOOR_TEMPERATURE = 0.004
-_ROOT_SMOOTHING = 2.0           # frames: Gaussian sigma on the root translation      # m: soft minimum of contact heights
+_FLOOR_TEMPERATURE = 0.004      # m: soft minimum of contact heights
+_ROOT_SMOOTHING = 2.0           # frames: Gaussian sigma on the root translation
 _BLEND_FRAMES = 14
 _CLAMP_SOFTNESS = 2.5           # degrees
 
