@@ -243,6 +243,8 @@ def test_asf_errors_name_the_problem():
         parse_asf(SMALL_ASF.split(":hierarchy")[0])
     with pytest.raises(ValueError, match="unknown bone 'leg'"):
         parse_asf(SMALL_ASF.replace("spine arm fixed", "spine arm fixed leg"))
+    with pytest.raises(ValueError, match=r"\['arm', 'fixed'\] do not hang from the root"):
+        parse_asf(SMALL_ASF.replace("    spine arm fixed\n", "    arm fixed\n    fixed arm\n"))
     skeleton = parse_asf(SMALL_ASF)
     with pytest.raises(ValueError, match="has 2 values, expected 3"):
         parse_amc("1\nroot 0 0 0 0 0 0\nspine 1 2\n", skeleton)

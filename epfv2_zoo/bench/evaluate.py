@@ -66,16 +66,13 @@ def synthetic_config_of_recipe(recipe: str | Path) -> tuple[Any, int]:
     return SyntheticConfig(**(init.get("config") or {})), int(init.get("eval_batch_size", 8))
 
 
-def with_motion(data_cfg: Any, motion_kinds: str | None = None, held_out_kinds: tuple[str, ...] | None = None,
-                held_out_sequences: int | None = None) -> Any:
+def with_motion(data_cfg: Any, motion_kinds: str | None = None, held_out_kinds: tuple[str, ...] | None = None) -> Any:
     """``data_cfg`` with another motion repertoire and held-out kinds (``None`` keeps the config's)."""
     changes: dict[str, Any] = {}
     if motion_kinds is not None:
         changes["motion_kinds"] = motion_kinds
     if held_out_kinds is not None:
         changes["held_out_kinds"] = tuple(held_out_kinds)
-    if held_out_sequences is not None:
-        changes["held_out_sequences"] = held_out_sequences
     return dataclasses.replace(data_cfg, **changes)
 
 

@@ -164,7 +164,6 @@ def parse_asf(text: str, source: str = "asf") -> ASFSkeleton:
                 raise ValueError(f"{source}: bone {current.get('name')!r} has unsupported dof {dof} "
                                  "(only rotations rx ry rz)")
             current["dof"] = dof
-    order = ["root"]
     for tokens in sec[":hierarchy"]:
         if tokens[0].lower() in ("begin", "end"):
             continue
@@ -175,20 +174,20 @@ def parse_asf(text: str, source: str = "asf") -> ASFSkeleton:
             if child not in bones:
                 raise ValueError(f"{source}: hierarchy names unknown bone {child!r}")
             bones[child].parent = parent
-            order.append(child)
     orphans = [n for n in bones if n != "root" and bones[n].parent is None]
     if orphans:
         raise ValueError(f"{source}: bones {orphans} are not in the hierarchy")
-    if [n for n in order if n != "root" and order.index(bones[n].parent) > order.index(n)]:
-        order = _topological(bones)
-    return ASFSkeleton(bones=bones, order=order, root_channels=root_channels, length_unit=length_unit,
-                       degrees=degrees)
+    return ASFSkeleton(bones=bones, order=_topological(bones, source), root_channels=root_channels,
+                       length_unit=length_unit, degrees=degrees)
 
 
-def _topological(bones: dict[str, ASFBone]) -> list[str]:
+def _topological(bones: dict[str, ASFBone], source: str) -> list[str]:
+    """Bone names, parents before children (bonedata order otherwise)."""
     order, pending = ["root"], [n for n in bones if n != "root"]
     while pending:
         ready = [n for n in pending if bones[n].parent in order]
+        if not ready:
+            raise ValueError(f"{source}: bones {pending} do not hang from the root (a cycle in the hierarchy)")
         order += ready
         pending = [n for n in pending if n not in ready]
     return order

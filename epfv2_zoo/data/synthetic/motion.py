@@ -540,7 +540,7 @@ def _tilt(body_positions: Tensor, body_rotations: Tensor, pitch: np.ndarray, rol
     Returns the turned positions and rotations, and the turn as a ``(T, 4, 4)`` transform of the body frame
     (to compose into the FK root transform)."""
     rot = torch.from_numpy(axis_rotation(0, pitch) @ axis_rotation(1, roll)).to(body_positions)  # (T, 3, 3)
-    pivot = body_positions[:, 10]
+    pivot = body_positions[:, EGOBODY3M_SKELETON.root]
     turn = torch.eye(4, dtype=body_positions.dtype).repeat(len(rot), 1, 1)
     turn[:, :3, :3] = rot
     turn[:, :3, 3] = pivot - (rot @ pivot.unsqueeze(-1)).squeeze(-1)

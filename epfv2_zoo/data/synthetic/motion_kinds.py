@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
+from epfv2_zoo.body import EGOBODY3M_SKELETON
 from epfv2_zoo.data.synthetic.motion import _envelope, _gait, _Pose, _smooth_noise
 
 #: The kinds added by this module, in the order their activity indices follow the classic ten.
@@ -27,7 +28,9 @@ WIDE_WEIGHTS = (0.08, 0.05, 0.05, 0.05, 0.05, 0.04, 0.05, 0.04, 0.04, 0.04, 0.04
 #: Shortest segment (s) of each kind that needs time to get down and up again.
 WIDE_MIN_SECONDS = {"kneel": 4.0, "crawl": 4.0, "lie": 5.5, "jump": 2.2, "throw": 2.0}
 #: Floor and foot-lock contact points when the repertoire is wide: the feet, knees, wrists, pelvis, spine, head.
-WIDE_CONTACT_JOINTS = (18, 19, 24, 25, 15, 21, 4, 8, 10, 12, 0)
+WIDE_CONTACT_JOINTS = tuple(EGOBODY3M_SKELETON.joint_names.index(f"b_{name}") for name in (
+    "r_subtalar", "r_transversetarsal", "l_subtalar", "l_transversetarsal", "r_leg", "l_leg", "l_wrist", "r_wrist",
+    "spine0", "spine2", "head"))
 
 
 def _keys(tau: np.ndarray, times: list[float], values: list[float]) -> np.ndarray:
