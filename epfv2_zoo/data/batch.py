@@ -123,6 +123,12 @@ class EgoBatch:
         out["sequence_ids"] = self.sequence_ids[i:i + 1]
         return EgoBatch(**out)
 
+    def clip_keys(self) -> list[str]:
+        """``"<sequence id>@<first frame index>"`` per clip (``"<sequence id>@None"`` without frame indices): the
+        identity of a clip in batch logs and pseudo-label shards."""
+        firsts = self.frame_indices[:, 0].tolist() if self.frame_indices is not None else [None] * self.batch_size
+        return [f"{seq}@{first}" for seq, first in zip(self.sequence_ids, firsts)]
+
     def pin_memory(self) -> "EgoBatch":
         """Every tensor (the rig's too) in page-locked memory: what a DataLoader with ``pin_memory=True`` calls, so
         the host-to-GPU copy can overlap compute."""

@@ -77,10 +77,6 @@ def collate_pseudo_labeled(items: list[PseudoLabeledClip]) -> PseudoLabeledClip:
     return PseudoLabeledClip(collate_batches([it.batch for it in items]), unc)
 
 
-def clip_key(sequence_id: str, first_frame: int) -> str:
-    return f"{sequence_id}@{int(first_frame)}"
-
-
 def encode_pseudo_labeled(clip: EgoBatch, joints_headset: Tensor, uncertainty: Tensor | None,
                           image_format: ImageFormat = "jpeg") -> dict[str, Any]:
     """A single-sample unlabeled clip with the teacher's ``joints_headset (1, T, J, 3)`` and ``uncertainty

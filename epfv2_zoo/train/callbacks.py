@@ -95,8 +95,7 @@ def clip_keys(batch: Any) -> list[str]:
     """``"<sequence id>@<first frame index>"`` per clip of a training batch (the ALS dict: its labeled part)."""
     if isinstance(batch, dict):
         batch = batch.get("labeled", next(iter(batch.values())))
-    frames = batch.frame_indices[:, 0].tolist() if batch.frame_indices is not None else [None] * batch.batch_size
-    return [f"{seq}@{frame}" for seq, frame in zip(batch.sequence_ids, frames)]
+    return batch.clip_keys()
 
 
 class BatchLog(Callback):

@@ -22,7 +22,7 @@ from typing import Any
 from lightning.pytorch.callbacks import BasePredictionWriter
 
 from epfv2_zoo.data.batch import EgoBatch
-from epfv2_zoo.data.pseudo_labels import (clip_key, encode_pseudo_labeled, is_merged, merge_parts, part_dir,
+from epfv2_zoo.data.pseudo_labels import (encode_pseudo_labeled, is_merged, merge_parts, part_dir,
                                           part_keys, remove_unfinished, write_part)
 from epfv2_zoo.data.shards.codec import IMAGE_FORMATS
 from epfv2_zoo.data.shards.writer import ShardManifest, library_versions
@@ -32,7 +32,7 @@ from epfv2_zoo.train.supervised import EPFv2Supervised
 def batch_keys(batch: EgoBatch) -> list[str]:
     if batch.frame_indices is None or not batch.sequence_ids:
         raise ValueError("pseudo-labeling needs sequence_ids and frame_indices in every batch")
-    return [clip_key(s, f) for s, f in zip(batch.sequence_ids, batch.frame_indices[:, 0].tolist())]
+    return batch.clip_keys()
 
 
 class PseudoLabelWriter(BasePredictionWriter):
