@@ -7,7 +7,8 @@ it comes from and in which setting; None where the paper gives no number.
   sequence-length and the backbone tables, keyed by the ablation study's variant names
   (:mod:`epfv2_zoo.bench.study`).
 * Efficiency (supplementary): :data:`POSE_HEADS`, parameters and FLOPs of the pose heads; :data:`ATTENTION`, the
-  layer-wise comparison of the spatial attention modules.
+  layer-wise comparison of the spatial attention modules; :data:`LATENCY_MS`, per-frame latency on
+  :data:`LATENCY_MACHINE`.
 """
 
 from __future__ import annotations
@@ -63,3 +64,14 @@ ATTENTION: dict[str, dict[str, tuple[int, int]]] = {
     "epfv2": {"q_proj": (16_512, 32_768), "k_proj": (16_512, 32_768), "v_proj": (16_512, 32_768),
               "out_proj": (32_896, 32_768), "norm": (256, 0), "total": (82_688, 131_072)},
 }
+
+#: Supplementary latency table, ms per frame, by registered model name. FP16 = half precision; ``trt0`` / ``trt5``:
+#: TensorRT without / with CUDA graphs (the table's two TensorRT settings).
+LATENCY_MS: dict[str, dict[str, float | str]] = {
+    "epfv2-r18": {"label": "ResNet18", "pytorch": 9.8, "pytorch_fp16": 8.3, "onnx_cpu": 59.2,
+                  "trt0": 3.3, "trt0_fp16": 1.6, "trt5": 1.3, "trt5_fp16": 1.0},
+    "epfv2-mnv4s": {"label": "MobileNetV4S", "pytorch": 14.9, "pytorch_fp16": 13.3, "onnx_cpu": 23.8,
+                    "trt0": 3.0, "trt0_fp16": 1.3, "trt5": 1.1, "trt5_fp16": 0.8},
+}
+#: The machine of :data:`LATENCY_MS`.
+LATENCY_MACHINE = "Intel Xeon Platinum 8339HC CPU + NVIDIA A100 GPU"

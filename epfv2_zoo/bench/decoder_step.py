@@ -4,14 +4,14 @@ The step is :meth:`EPFv2.forward_step` with a full KV cache (the steady state of
 backbone's features precomputed, i.e. what the issue calls "decoder + heads, KV step": input validation, the pose
 query, the decoder layers (cross-attention, temporal attention with its cache, FFN), the proposal head, the projection
 of the proposal into every view and its 2D condition, the refinement (FK) and uncertainty heads. Settings are the
-latency table's (:mod:`epfv2_zoo.export.latency`): 4 views of 256x320, batch 1, random weights, eager fp32 under
+latency table's (:mod:`epfv2_zoo.bench.latency`): 4 views of 256x320, batch 1, random weights, eager fp32 under
 ``torch.inference_mode``.
 
 Figures, all from one process:
 
 * the step's median wall time over ``repeats`` calls (no profiler attached);
 * its FLOPs (:func:`~epfv2_zoo.models.efficiency.flops_per_call`, multiply-add = 2) and this machine's float32 GEMM
-  peak (:func:`~epfv2_zoo.export.latency.gemm_peak_gflops`) measured in the same run: the step's time over its FLOP
+  peak (:func:`~epfv2_zoo.bench.latency.gemm_peak_gflops`) measured in the same run: the step's time over its FLOP
   cost at that peak says how far it is from compute-bound;
 * per module (inclusive ``record_function`` scopes around the parts' calls) and per op (self CPU time) from
   ``torch.profiler`` over ``profiled`` further calls; profiler times carry its own per-op overhead, so read them as
@@ -127,9 +127,12 @@ def steady_state_step(name: str, views: int = 4, height: int = 256, width: int =
 
     import torch
 
-    from epfv2_zoo.export.latency import frame_inputs
+    from epfv2_zoo.bench.latency import frame_inputs
 
-    latency = importlib.import_module(f"{package}.export.latency")
+    try:
+        latency = importlib.import_module(f"{package}.bench.latency")
+    except ModuleNotFoundError:  # a copy of the zoo from before the harness moved out of the export layer
+        latency = importlib.import_module(f"{package}.export.latency")
     LatencySettings, _build, _precomputed_features = (latency.LatencySettings, latency._build,  # noqa: N806
                                                       latency._precomputed_features)
     try:
@@ -240,7 +243,7 @@ def run_profile(models: tuple[str, ...] = DEFAULT_MODELS, threads: int = 1, repe
     import torch
 
     from epfv2_zoo.bench.cpu import describe
-    from epfv2_zoo.export.latency import gemm_peak_gflops
+    from epfv2_zoo.bench.latency import gemm_peak_gflops
 
     before = torch.get_num_threads()
     torch.set_num_threads(threads)

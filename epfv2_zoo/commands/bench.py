@@ -3,7 +3,7 @@
 A benchmark is a module exposing ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int`` (the
 contract of the zoo commands), registered in :data:`BENCHMARKS`; adding one is one entry.
 ``ablations``: the paper's ablation study on the synthetic rig (:mod:`epfv2_zoo.bench.study`);
-``latency``: per-frame streaming latency beside the paper's table (:mod:`epfv2_zoo.export.latency`);
+``latency``: per-frame streaming latency beside the paper's table (:mod:`epfv2_zoo.bench.latency`);
 ``quantization``: int8 against float32 onnxruntime (:mod:`epfv2_zoo.bench.quantization`).
 """
 
@@ -15,7 +15,7 @@ import importlib
 
 #: Benchmark name -> module (``HELP``, ``add_arguments``, ``run``).
 BENCHMARKS: dict[str, str] = {
-    "latency": "epfv2_zoo.export.latency",
+    "latency": "epfv2_zoo.bench.latency",
     "ablations": "epfv2_zoo.bench.study.cli",
     "quantization": "epfv2_zoo.bench.quantization",
 }

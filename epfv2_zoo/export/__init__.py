@@ -1,8 +1,7 @@
-"""ONNX export of EPFv2 (clip and streaming modes), onnxruntime checks, and the latency benchmark.
+"""ONNX export of EPFv2 (clip and streaming modes) and onnxruntime checks (the latency benchmark is epfv2_zoo.bench.latency).
 
 * :func:`export_onnx` writes a graph with flat tensor inputs (:mod:`epfv2_zoo.export.wrappers`), dynamic batch;
 * :func:`check_export` compares it with the eager model under onnxruntime (:class:`CheckReport`);
-* :mod:`epfv2_zoo.export.latency` measures per-frame latency (``epfv2 bench latency``, ``benchmarks/latency.py``).
 
 Imports are lazy: ``import epfv2_zoo.export`` does not import onnx or onnxruntime.
 """

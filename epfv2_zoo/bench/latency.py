@@ -41,17 +41,11 @@ from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from epfv2_zoo.paper import LATENCY_MACHINE, LATENCY_MS
+
 HELP = ("Per-frame streaming latency (eager fp32 / bf16, onnxruntime fp32 / int8, the torch-free runtime, the decoder "
         "step and its breakdown) vs the paper.")
 
-#: The paper's latency table (supplementary), ms per frame. FP16 = half precision; TensorRT with CUDA graphs.
-PAPER_LATENCY_MS = {
-    "epfv2-r18": {"label": "ResNet18", "pytorch": 9.8, "pytorch_fp16": 8.3, "onnx_cpu": 59.2,
-                  "trt0": 3.3, "trt0_fp16": 1.6, "trt5": 1.3, "trt5_fp16": 1.0},
-    "epfv2-mnv4s": {"label": "MobileNetV4S", "pytorch": 14.9, "pytorch_fp16": 13.3, "onnx_cpu": 23.8,
-                    "trt0": 3.0, "trt0_fp16": 1.3, "trt5": 1.1, "trt5_fp16": 0.8},
-}
-PAPER_MACHINE = "Intel Xeon Platinum 8339HC CPU + NVIDIA A100 GPU"
 PAPER_MODELS = ("epfv2-r18", "epfv2-mnv4s")
 QUICK_MODEL = "epfv2-tiny"
 
@@ -315,7 +309,7 @@ def format_report(report: LatencyReport) -> str:
     cpu = report.cpu_features or "?"
     rows = []
     for r in report.models:
-        paper = PAPER_LATENCY_MS.get(r.model, {})
+        paper = LATENCY_MS.get(r.model, {})
         label = paper.get("label", r.model)
         for kind in ("fp32", "half", "int8"):
             k = "_fp16" if kind == "half" else ""
@@ -338,7 +332,7 @@ def format_report(report: LatencyReport) -> str:
              f"Ours: {m['cpu']}, {m['torch_threads']} threads, torch {m['torch']} (CPU eager; bf16 = CPU autocast), "
              f"onnxruntime {m['onnxruntime']} (CPU, {m['torch_threads']} intra-op threads, no spinning; int8 = static "
              "QDQ, per-channel weights, the decoder's MatMuls float).",
-             f"Paper: {PAPER_MACHINE} (plain PyTorch and TensorRT on the GPU, ONNX on the CPU); the machines differ.",
+             f"Paper: {LATENCY_MACHINE} (plain PyTorch and TensorRT on the GPU, ONNX on the CPU); the machines differ.",
              "", format_table(rows), ""]
     peak = report.gemm_peak_gflops
     rows2 = [{
