@@ -3,9 +3,9 @@
 Plain data, no imports beyond the standard library, so any layer may import it. Each table says where in the paper
 it comes from and in which setting; None where the paper gives no number.
 
-* Accuracy (EgoBody3M, ResNet-18 unless stated, cm; MPJVE cm per frame): :data:`ABLATIONS`, the rows of Table 2, the
-  sequence-length and the backbone tables, keyed by the ablation study's variant names
-  (:mod:`epfv2_zoo.bench.study`).
+* Accuracy (EgoBody3M, ResNet-18 unless stated, cm; MPJVE cm per frame): :data:`ABLATIONS`, the rows of Table 1
+  (the baselines and EPFv2), Table 2, the sequence-length and the backbone tables, keyed by the ablation study's
+  variant names (:mod:`epfv2_zoo.bench.study`).
 * Efficiency (supplementary): :data:`POSE_HEADS`, parameters and FLOPs of the pose heads; :data:`ATTENTION`, the
   layer-wise comparison of the spatial attention modules; :data:`LATENCY_MS`, per-frame latency on
   :data:`LATENCY_MACHINE`.
@@ -25,19 +25,24 @@ class PoseErrors:
     wrists: float | None = None
     legs: float | None = None
     mpjve: float | None = None
+    shoulders: float | None = None
+    feet: float | None = None
 
 
-#: Table 2 (rows 1-8; MPJVE of the EPFv2 rows from Table 1), the sequence-length and the backbone tables, by the
-#: ablation study's variant name.
+#: Table 1 (the authors' reproductions of the EgoBody3M LSTM model and EgoPoseFormer v1, and EPFv2 without / with
+#: ALS: every column), Table 2 (rows 1-8), the sequence-length and the backbone tables, by the ablation study's
+#: variant name.
 ABLATIONS: dict[str, PoseErrors] = {
+    "egobody3m_lstm": PoseErrors(5.18, 6.14, 8.40, 0.54, shoulders=2.80, feet=10.25),
+    "epfv1": PoseErrors(4.75, 6.01, 7.95, 0.87, shoulders=2.72, feet=10.16),
     "kpt_head": PoseErrors(4.35, 6.02, 7.17),
     "no_temporal": PoseErrors(4.35, 6.04, 7.21),
     "no_projection_condition": PoseErrors(4.30, 5.96, 7.15),
     "learned_query": PoseErrors(4.39, 5.98, 7.34),
     "no_uncertainty": PoseErrors(4.25, 5.83, 7.00),
-    "full": PoseErrors(4.17, 5.74, 6.91, 0.42),
+    "full": PoseErrors(4.17, 5.74, 6.91, 0.42, shoulders=2.38, feet=9.11),
     "als_no_lunc": PoseErrors(4.08, 5.07, 6.74),
-    "als_lunc": PoseErrors(4.02, 4.99, 6.66, 0.42),
+    "als_lunc": PoseErrors(4.02, 4.99, 6.66, 0.42, shoulders=2.33, feet=8.69),
     "seq_len_2": PoseErrors(4.30),
     "backbone_resnet50": PoseErrors(4.03),
     "backbone_vit_base_patch16_dinov3": PoseErrors(3.96),

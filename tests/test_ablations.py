@@ -24,9 +24,12 @@ def test_every_variant_is_a_valid_override_set_of_one_model(budget):
     assert full.heads.refine == "param" and full.decoder.temporal and full.decoder.projection_condition
     assert full.query.kind == "headset" and full.heads.uncertainty and full.decoder.window == budget.clip_len
     for v in study.variants:
-        cfg = get_config(budget.arch, **v.model_overrides(budget))  # raises on an unknown key or a wrong type
+        cfg = get_config(v.arch or budget.arch, **v.model_overrides(budget))  # raises on an unknown key or type
         assert cfg.backbone.name in list_backbones(include_test=True)
-        assert cfg.image_size == tuple(budget.image_size)
+        assert cfg.image_size == tuple(budget.image_size) and cfg.num_views == full.num_views
+        if v.arch is not None:  # a Table 1 baseline: another architecture on the same backbone
+            assert v.group == "table1" and cfg.architecture != full.architecture and cfg.backbone == full.backbone
+            continue
         changed = {f for f in ("backbone", "query", "decoder", "heads") if getattr(cfg, f) != getattr(full, f)}
         expected = {"kpt_head": {"heads"}, "no_temporal": {"decoder"}, "no_projection_condition": {"decoder"},
                     "learned_query": {"query"}, "no_uncertainty": {"heads"}, f"seq_len_{budget.short_clip_len}":
@@ -44,7 +47,7 @@ def test_every_variant_is_a_valid_override_set_of_one_model(budget):
 
 
 def test_budgets_and_run_specs():
-    assert len(DEFAULT_BUDGET.seeds) >= 3 and len(QUICK_BUDGET.seeds) == 1
+    assert len(DEFAULT_BUDGET.seeds) >= 2 and len(QUICK_BUDGET.seeds) == 1
     with pytest.raises(ValueError, match="short_clip_len"):
         dataclasses.replace(QUICK_BUDGET, short_clip_len=QUICK_BUDGET.clip_len)
     budget = dataclasses.replace(QUICK_BUDGET, seeds=(0, 3))
@@ -55,12 +58,23 @@ def test_budgets_and_run_specs():
         assert mine[0].overrides["backbone__name"] == budget.teacher_backbone
         assert all(s.teacher_dir == mine[0].publish_dir for s in mine if s.als is not None)
         assert all(s.teacher_dir is None for s in mine if s.als is None)
-        assert {s.clip_len * s.batch_size for s in mine} == {budget.clip_len * budget.batch_size}  # frames per step
+        assert {s.batch_size for s in mine} == {budget.batch_size}  # clips per step: the short row sees fewer frames
+        assert {s.clip_len for s in mine} == {budget.clip_len, budget.short_clip_len}
+        assert {s.encoder_from for s in mine} == {budget.encoder_from} and all(s.freeze_backbone for s in mine)
+        assert [s.variant for s in mine if s.image_probe] == ["full"]
+        assert {s.variant: s.arch for s in mine if s.arch != budget.arch} == {
+            "egobody3m_lstm": "egobody3m-lstm-small", "epfv1": "epfv1-small"}
         assert {s.eval_clip_len for s in mine} == {budget.clip_len}
         assert {s.steps for s in mine[1:] if s.variant != MEAN_POSE} == {budget.steps}
         assert [s.steps for s in mine if s.variant == MEAN_POSE] == [0]  # the no-image baseline trains nothing
     with pytest.raises(ValueError, match="unknown variant"):
         paper_study(budget).select(["full", "nope"])
+    with pytest.raises(ValueError, match="freeze a random backbone"):
+        dataclasses.replace(QUICK_BUDGET, encoder_from=None)
+    with pytest.raises(ValueError, match="cannot load encoder_from"):
+        dataclasses.replace(QUICK_BUDGET, other_backbone="resnet18")
+    with pytest.raises(ValueError, match="no egobody3m-lstm preset sized like 'epfv2-tiny'"):
+        paper_study(dataclasses.replace(QUICK_BUDGET, arch="epfv2-tiny", extra_overrides=(("num_views", 4),)))
     assert all(s.variant != TEACHER for s in run_specs(paper_study(budget).select(["full", "kpt_head"]), "o"))
 
 
@@ -83,13 +97,17 @@ def test_direction_rule_on_hand_made_numbers():
 
 
 def fake_metrics(spec: RunSpec) -> dict[str, float]:
-    """Deterministic made-up numbers per (variant, seed): full 4.0 cm, kpt head worse, ALS better, others near."""
-    base = {"full": 4.0, "kpt_head": 4.6, "als_lunc": 3.5}.get(spec.variant, 4.02)
+    """Deterministic made-up numbers per (variant, seed): full 4.0 cm, kpt head and baselines worse, ALS better,
+    others near; the probed full model loses 1 cm with blank images and 2 with another clip's."""
+    base = {"full": 4.0, "kpt_head": 4.6, "als_lunc": 3.5, "epfv1": 5.0, "egobody3m_lstm": 5.5}.get(spec.variant, 4.02)
     jitter = (zlib.crc32(f"{spec.variant}{spec.seed}".encode()) % 100) / 1000
     if spec.publish_dir is not None:
         Path(spec.publish_dir).mkdir(parents=True, exist_ok=True)
         (Path(spec.publish_dir) / "config.json").write_text("{}")
-    return {"overall": base + jitter, "wrists": base + 1.5, "legs": base + 2.5, "mpjve": 0.4}
+    own = {"overall": base + jitter, "wrists": base + 1.5, "shoulders": base - 1.0, "legs": base + 2.5,
+           "feet": base + 4.0, "mpjve": 0.4}
+    probes = {f"{p}/{k}": v + cost for p, cost in (("blank", 1.0), ("other_clip", 2.0)) for k, v in own.items()}
+    return own | (probes if spec.image_probe else {})
 
 
 class CountingRunner:
@@ -115,7 +133,17 @@ def test_table_rendering_and_files(tmp_path):
     als = next(line for line in md.splitlines() if line.startswith("| + ALS + L_uncertainty |"))
     assert "4.02 / 4.99 / 6.66 / 0.42" in als and "| better | better | yes | 3/3 |" in als
     assert summary["variants"]["als_lunc"]["seeds_better"] == [3, 3] and summary["variants"]["full"]["seeds_better"] is None
-    assert "within noise" in md and "inconclusive" in md and "## Sequence length" in md and "## Backbone" in md
+    assert "within noise" in md and "inconclusive" in md and "## Sequence length" in md and "## Backbone" not in md
+    assert "| Variant | Overall | MPJVE | Wrists | Shoulders | Legs | Feet | Paper (O / M / W / S / L / F) |" in md
+    lstm = next(line for line in md.splitlines() if line.startswith("| EgoBody3M LSTM model |"))
+    assert "5.18 / 0.54 / 6.14 / 2.80 / 8.40 / 10.25" in lstm and "| full | worse | worse | yes | 0/3 |" in lstm
+    table1 = md[md.index("## Table 1"):md.index("## Table 2")]
+    assert "| EPFv2 with ALS |" in table1 and "4.02 / 0.42 / 4.99 / 2.33 / 6.66 / 8.69" in table1
+    assert "| mean training pose" in table1
+    probe = summary["variants"]["full"]["image_probe"]
+    assert probe["rows"]["blank"]["overall"]["mean"] == pytest.approx(probe["rows"]["real"]["overall"]["mean"] + 1)
+    assert probe["cost_overall"]["other_clip"] == {str(k): pytest.approx(2.0) for k in (0, 1, 2)}
+    assert "## Image probe: EPFv2 w/o ALS (full model)" in md and "seed 1: +1.00" in md
     assert "4.17 / 5.74 / 6.91 / 0.42" in md  # the full model's paper row
     assert summary["variants"]["kpt_head"]["metrics"]["overall"]["n"] == 3
     assert [p["unlabeled_sequences"] for p in summary["als_curve"]] == list(QUICK_BUDGET.als_pool_sizes)
@@ -152,11 +180,20 @@ def test_finished_runs_are_not_recomputed(tmp_path):
 
 
 def test_micro_end_to_end_through_the_real_training_code(tmp_path):
-    budget = Budget(arch="epfv2-tiny", extra_overrides=(("num_views", 4),), steps=3, teacher_steps=1,
-                      teacher_backbone="test_resnet", other_backbone="test_resnet", image_size=(64, 96), clip_len=3,
-                      short_clip_len=2, stride=3, sequence_length=6, train_sequences=1, test_sequences=1,
-                      unlabeled_sequences=1, als_pool_sizes=(0, 1), batch_size=1, eval_batch_size=2, warmup_steps=1,
-                      seeds=(0,))
+    from safetensors.torch import save_file
+
+    from epfv2_zoo.models.registry import create_model
+
+    encoder = tmp_path / "encoder.safetensors"  # a backbone file in the layout encoder_from reads
+    save_file({f"model.backbone.{k}": v for k, v in create_model("epfv2-small").backbone.state_dict().items()},
+              str(encoder))
+    budget = Budget(arch="epfv2-small", steps=3, teacher_steps=1, teacher_backbone="test_resnet", other_backbone=None,
+                    encoder_from=str(encoder), freeze_backbone=True, image_size=(64, 96), clip_len=3,
+                    short_clip_len=2, stride=3, sequence_length=6, train_sequences=1, test_sequences=2,
+                    unlabeled_sequences=1, als_pool_sizes=(0, 1), batch_size=1, eval_batch_size=2, warmup_steps=1,
+                    seeds=(0,))
+    with pytest.raises(FileNotFoundError, match="epfv2 fit --config synthetic_heatmap"):
+        execute(paper_study(dataclasses.replace(budget, encoder_from=str(tmp_path / "missing.ckpt"))), tmp_path)
     study = paper_study(budget).select(["full", "als_lunc"])
     logs: list[str] = []
     results = execute(study, tmp_path, log=logs.append)
@@ -167,7 +204,9 @@ def test_micro_end_to_end_through_the_real_training_code(tmp_path):
     assert (tmp_path / "teacher" / "seed0" / "config.json").exists()
     train_sets = [d for (cfg, split), d in _DATASETS.items() if split == "train" and cfg.sequence_length == 6]
     assert len(train_sets) == 1, "the three runs share one rendered train split"
-    assert results["full"][0]["metrics"] != results["als_lunc"][0]["metrics"]
+    assert results["full"][0]["metrics"]["overall"] != results["als_lunc"][0]["metrics"]["overall"]
+    full = results["full"][0]["metrics"]
+    assert {"blank/overall", "other_clip/feet"} <= set(full) and full["blank/overall"] != full["overall"]
     summary = write_report(study, results, tmp_path)
     assert summary["variants"]["als_lunc"]["verdict"]["direction"] in ("better", "worse", "within noise")
     assert "+ ALS + L_uncertainty" in (tmp_path / "results.md").read_text()

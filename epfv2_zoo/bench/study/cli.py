@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
             extra = f", clip_len={v.clip_len}" if v.clip_len else ""
             extra += f", ALS lambda_2={v.als.lambda_2} pool={v.als.unlabeled_sequences}" if v.als else ""
             extra += f", schedule {dict(v.schedule)}" if v.schedule else ""
-            model = create_model(study.budget.arch, **v.model_overrides(study.budget))  # the switch, as built
+            model = create_model(v.arch or study.budget.arch, **v.model_overrides(study.budget))  # as built
             parts = " ".join(f"{k} {sum(p.numel() for p in m.parameters()):,}" for k, m in model.parts.items())
             print(f"{v.name:26s} {dict(v.overrides)}{extra}\n{'':26s} parameters: {parts}")
         return 0

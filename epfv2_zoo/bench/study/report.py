@@ -7,7 +7,12 @@ Direction rule (:func:`direction`). For a row with reference row r (``full`` unl
 (lower error) or "worse". With fewer than 2 seeds on either side the noise is not estimated (only the floor applies)
 and the verdict is starred. "Holds" (:func:`holds`) compares it with the paper's direction for that row.
 
-Each row is shown beside the paper's numbers (:data:`epfv2_zoo.paper.ABLATIONS`).
+Each row is shown beside the paper's numbers (:data:`epfv2_zoo.paper.ABLATIONS`). The paper's direction for a row
+(:func:`paper_direction`) is read from those numbers where the paper has the row and its reference; rows it has no
+number for (the ALS curve's points, a backbone the paper did not run) state it in their ``Variant``.
+
+The image probe (rows with ``Variant.image_probe``) reports the same weights scored with their own, blank and another
+clip's images, and per seed what the blank and the other images cost in overall MPJPE.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from epfv2_zoo.atomic import atomic_write_text
-from epfv2_zoo.bench.study.definition import METRICS, TEACHER, Study
+from epfv2_zoo.bench.study.definition import IMAGE_PROBES, METRICS, TEACHER, Study, Variant
 from epfv2_zoo.bench.study.runner import write_json_atomic
 from epfv2_zoo.paper import ABLATIONS
 
@@ -76,7 +81,28 @@ def holds(paper: str | None, verdict: Verdict | None) -> str:
     return "yes" if verdict.direction == paper else "no"
 
 
+def paper_direction(v: Variant) -> Literal["better", "worse"] | None:
+    """The paper's verdict on ``v`` against its reference: from :data:`ABLATIONS` where the paper has both rows."""
+    row, ref = ABLATIONS.get(v.name), ABLATIONS.get(v.reference or "")
+    if row is not None and ref is not None:
+        return "better" if row.overall < ref.overall else "worse"
+    return v.paper_direction
+
+
 # ------------------------------------------------------------------------------------------------ report
+def _image_probe(runs: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """Own / probe metric stats over seeds and, per seed, what each probe costs in overall MPJPE (cm)."""
+    runs = [r for r in runs if all(f"{p}/overall" in r["metrics"] for p in IMAGE_PROBES)]
+    if not runs:
+        return None
+    rows = {"real": {m: dataclasses.asdict(Stats.of([r["metrics"][m] for r in runs])) for m in METRICS}}
+    rows |= {p: {m: dataclasses.asdict(Stats.of([r["metrics"][f"{p}/{m}"] for r in runs])) for m in METRICS}
+             for p in IMAGE_PROBES}
+    cost = {p: {str(r["seed"]): r["metrics"][f"{p}/overall"] - r["metrics"]["overall"] for r in runs}
+            for p in IMAGE_PROBES}
+    return {"rows": rows, "cost_overall": cost}
+
+
 def summarise(study: Study, results: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
     """results.json: per variant the metric stats, paper numbers and verdict; the ALS curve; budget; rule."""
     stats = {name: {m: Stats.of([r["metrics"][m] for r in runs]) for m in METRICS}
@@ -87,6 +113,7 @@ def summarise(study: Study, results: dict[str, list[dict[str, Any]]]) -> dict[st
         ref = stats.get(v.reference) if v.reference else None
         verdict = direction(s["overall"], ref["overall"]) if s and ref else None
         paper = ABLATIONS.get(v.name)
+        expected = paper_direction(v)
         by_seed = {r["seed"]: r["metrics"]["overall"] for r in results.get(v.name, [])}
         ref_by_seed = {r["seed"]: r["metrics"]["overall"] for r in results.get(v.reference or "", [])}
         paired = sorted(set(by_seed) & set(ref_by_seed))
@@ -96,8 +123,10 @@ def summarise(study: Study, results: dict[str, list[dict[str, Any]]]) -> dict[st
             "seeds_better": [sum(by_seed[k] < ref_by_seed[k] for k in paired), len(paired)] if paired else None,
             "seeds": sorted(r["seed"] for r in results.get(v.name, [])),
             "metrics": {m: dataclasses.asdict(x) for m, x in s.items()} if s else None,
-            "paper": dataclasses.asdict(paper) if paper else None, "paper_direction": v.paper_direction,
-            "verdict": dataclasses.asdict(verdict) if verdict else None, "holds": holds(v.paper_direction, verdict)}
+            "paper": dataclasses.asdict(paper) if paper else None, "paper_direction": expected,
+            "verdict": dataclasses.asdict(verdict) if verdict else None, "holds": holds(expected, verdict)}
+        if v.image_probe and (probe := _image_probe(results.get(v.name, []))):
+            rows[v.name]["image_probe"] = probe
     curve = [{"unlabeled_sequences": n, "variant": name,
               **({"overall": dataclasses.asdict(stats[name]["overall"])} if name in stats else {})}
              for n, name in study.als_curve]
@@ -119,46 +148,72 @@ def _paper_cell(x: float | None) -> str:
     return "-" if x is None else f"{x:.2f}"
 
 
+#: Metric columns per table: Table 1's six (the paper's order), the others four.
+_TABLE1_COLUMNS = ("overall", "mpjve", "wrists", "shoulders", "legs", "feet")
+_COLUMNS = ("overall", "wrists", "legs", "mpjve")
+_GROUPS = (("table1", "Table 1: EPFv2 against the baselines", _TABLE1_COLUMNS),
+           ("table2", "Table 2: components and ALS", _COLUMNS), ("seq_len", "Sequence length", _COLUMNS),
+           ("backbone", "Backbone", _COLUMNS), ("als_curve", "ALS curve points", _COLUMNS),
+           ("diagnostic", "Diagnostics (not in the paper)", _COLUMNS))
+_NAMES = {"overall": "Overall", "mpjve": "MPJVE", "wrists": "Wrists", "shoulders": "Shoulders", "legs": "Legs",
+          "feet": "Feet"}
+
+
+def _group_rows(summary: dict[str, Any], group: str) -> list[tuple[str, dict[str, Any]]]:
+    """The rows of a table: the group's variants, with the shared rows (mean pose, full, ALS) where a table shows them."""
+    variants, b = summary["variants"], summary["budget"]
+    rows = [(n, r) for n, r in variants.items() if r["group"] == group]
+    if not rows:
+        return []
+    full = variants.get("full")  # absent when --only left it out
+    shared: list[tuple[str, dict[str, Any]]] = []
+    if group == "table1":
+        shared = [(n, variants[n]) for n in ("mean_pose",) if n in variants]
+        rows += [(n, {**variants[n], "label": label}) for n, label in
+                 (("full", "EPFv2 w/o ALS"), ("als_lunc", "EPFv2 with ALS")) if n in variants]
+    elif group == "seq_len" and full:
+        shared = [("full", {**full, "label": f"sequence length {b['clip_len']} (full)"})]
+    elif group == "backbone" and full:
+        shared = [("full", {**full, "label": "backbone of the full model"})]
+    return shared + rows
+
+
 def render_markdown(summary: dict[str, Any]) -> str:
     """results.md: the paper's tables with the synthetic numbers, the paper's, and the direction verdicts."""
     b = summary["budget"]
     seeds = len(b["seeds"])
-    lines = ["# EPFv2 ablations on the synthetic rig", "",
-             f"Model `{b['arch']}`, {b['steps']} steps per run, batch {b['batch_size']} x {b['clip_len']} frames, "
-             f"{b['image_size'][0]}x{b['image_size'][1]} px, {b['train_sequences']} train / {b['test_sequences']} "
-             f"test sequences, {seeds} seed(s). Metrics: synthetic test split, headset frame, cm (MPJVE cm/frame), "
-             "mean ± std over seeds. Paper: EgoBody3M (Table 2, sequence-length and backbone tables; MPJVE from "
-             "Table 1).", ""]
-    header = ["Variant", "Overall", "Wrists", "Legs", "MPJVE", "Paper (O / W / L / V)", "vs", "Paper",
-              "Synthetic", "Holds", "Seeds better"]
-    groups = (("table2", "Table 2: components and ALS"), ("seq_len", "Sequence length"),
-              ("backbone", "Backbone"), ("als_curve", "ALS curve points"),
-              ("diagnostic", "Diagnostics (not in the paper)"))
+    encoder = (f", backbone loaded from `{b['encoder_from']}`" + (" and frozen" if b.get("freeze_backbone") else "")
+               if b.get("encoder_from") else "")
+    lines = ["# EPFv2 and its baselines on the synthetic rig", "",
+             f"Model `{b['arch']}`{encoder}, {b['steps']} steps per run, batch {b['batch_size']} clips of "
+             f"{b['clip_len']} frames, {b['image_size'][0]}x{b['image_size'][1]} px, {b['train_sequences']} train / "
+             f"{b['test_sequences']} test sequences, {seeds} seed(s). Metrics: synthetic test split, headset frame, cm "
+             "(MPJVE cm/frame), mean ± std over seeds. Paper: EgoBody3M (Tables 1 and 2, the sequence-length and "
+             "backbone tables).", ""]
     any_star = False
-    for group, title in groups:
-        rows = [(n, r) for n, r in summary["variants"].items() if r["group"] == group]
-        full = summary["variants"].get("full")  # absent when --only left it out
-        if group == "seq_len" and full:
-            rows = [("full", {**full, "label": f"sequence length {b['clip_len']} (full)"})] + rows
-        if group == "backbone" and full:
-            rows = [("full", {**full, "label": "backbone of the full model"})] + rows
-        if not rows or all(n == "full" for n, _ in rows):
+    for group, title, columns in _GROUPS:
+        rows = _group_rows(summary, group)
+        if not rows or all(r["group"] != group for _, r in rows):
             continue
+        paper_head = "Paper (" + " / ".join(_NAMES[c][0] if c != "shoulders" else "S" for c in columns) + ")"
+        header = ["Variant", *(_NAMES[c] for c in columns), paper_head, "vs", "Paper", "Synthetic", "Holds",
+                  "Seeds better"]
         lines += [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         for name, r in rows:
             m = r["metrics"] or {}
             p = r["paper"]
-            paper = " / ".join(_paper_cell(p[k]) for k in ("overall", "wrists", "legs", "mpjve")) if p else "-"
+            paper = " / ".join(_paper_cell(p.get(k)) for k in columns) if p else "-"
             v = r["verdict"]
             synth = "-" if v is None else v["direction"] + ("" if v["noise_estimated"] else "*")
             any_star |= v is not None and not v["noise_estimated"]
-            ref = r["reference"] or "-"
-            cells = [r["label"], _cell(m.get("overall")), _cell(m.get("wrists")), _cell(m.get("legs")),
-                     _cell(m.get("mpjve")), paper, ref, r["paper_direction"] or "-", synth,
-                     r["holds"] if name != "full" else "-",
-                     "-" if name == "full" or not r.get("seeds_better") else "{}/{}".format(*r["seeds_better"])]
+            reference = r["reference"] is None or r["group"] != group
+            cells = [r["label"], *(_cell(m.get(c)) for c in columns), paper,
+                     "-" if reference else r["reference"], "-" if reference else r["paper_direction"] or "-",
+                     "-" if reference else synth, "-" if reference else r["holds"],
+                     "-" if reference or not r.get("seeds_better") else "{}/{}".format(*r["seeds_better"])]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
+    lines += _probe_lines(summary)
     if summary["als_curve"]:
         lines += ["## ALS curve (overall MPJPE against the unlabeled pool)", "", "| Unlabeled sequences | Variant | "
                   "Overall |", "|---|---|---|"]
@@ -176,6 +231,28 @@ def render_markdown(summary: dict[str, Any]) -> str:
     if any_star:
         lines.append("\\* fewer than 2 seeds: the seed noise is not estimated, only the 1% floor applies.")
     return "\n".join(lines) + "\n"
+
+
+def _probe_lines(summary: dict[str, Any]) -> list[str]:
+    """The image probe's table per probed row: own / blank / another clip's images, and the cost per seed."""
+    lines: list[str] = []
+    labels = {"real": "its own", "blank": "blank (each clip's mean intensity)", "other_clip": "another clip's"}
+    for name, r in summary["variants"].items():
+        probe = r.get("image_probe")
+        if not probe:
+            continue
+        lines += [f"## Image probe: {r['label']}", "", "The same trained weights, scored with other images (headset "
+                  "poses and rig stay the clip's own).", "",
+                  "| Images | " + " | ".join(_NAMES[c] for c in _TABLE1_COLUMNS) + " |",
+                  "|" + "---|" * (len(_TABLE1_COLUMNS) + 1)]
+        for key, row in probe["rows"].items():
+            lines.append(f"| {labels[key]} | " + " | ".join(_cell(row[c]) for c in _TABLE1_COLUMNS) + " |")
+        lines.append("")
+        for p, per_seed in probe["cost_overall"].items():
+            costs = ", ".join(f"seed {k}: {v:+.2f}" for k, v in per_seed.items())
+            lines.append(f"- {labels[p]} images cost overall MPJPE {costs} cm")
+        lines.append("")
+    return lines
 
 
 def plot_als_curve(summary: dict[str, Any], path: str | Path) -> bool:

@@ -26,7 +26,8 @@ from pathlib import Path
 from typing import Any
 
 from epfv2_zoo.atomic import atomic_write_text
-from epfv2_zoo.bench.study.definition import MEAN_POSE, METRICS, RunSpec, Study, result_path, run_specs
+from epfv2_zoo.bench.study.definition import (IMAGE_PROBES, MEAN_POSE, METRICS, RunSpec, Study, result_path,
+                                              run_specs)
 
 
 # ------------------------------------------------------------------------------------------------ executor
@@ -58,11 +59,16 @@ def execute(study: Study, out: str | Path, runner: Runner | None = None,
     """Run every missing run of ``study`` with ``runner`` (default :func:`train_and_evaluate`); return all results.
 
     Returns ``{variant: [result dict per seed]}``; each result is ``{"variant", "seed", "metrics": {name: cm},
-    "seconds", "spec"}`` as stored in ``<out>/<variant>/seed<k>.json``.
+    "seconds", "spec"}`` as stored in ``<out>/<variant>/seed<k>.json``; ``metrics`` holds :data:`METRICS` and, for a
+    run with ``image_probe``, the probes' ``"<probe>/<metric>"``.
     """
     runner = runner or train_and_evaluate
     results: dict[str, list[dict[str, Any]]] = {}
     specs = run_specs(study, out)
+    encoder = study.budget.encoder_from
+    if encoder is not None and not Path(encoder).is_file():
+        raise FileNotFoundError(f"the study's encoder {encoder!r} does not exist: train it first with "
+                                f"`epfv2 fit --config synthetic_heatmap` (about 5 minutes on 2 cores)")
     done = [_is_done(s, result_path(out, s.variant, s.seed)) for s in specs]  # stale results fail before any run
     for i, (spec, finished) in enumerate(zip(specs, done), 1):
         path = result_path(out, spec.variant, spec.seed)
@@ -72,10 +78,11 @@ def execute(study: Study, out: str | Path, runner: Runner | None = None,
             log(f"[{i}/{len(specs)}] {spec.variant} seed {spec.seed}: {spec.steps} steps ...")
             start = time.perf_counter()
             metrics = runner(spec)
-            missing = sorted(set(METRICS) - set(metrics))
+            wanted = set(METRICS) | ({f"{p}/{m}" for p in IMAGE_PROBES for m in METRICS} if spec.image_probe else set())
+            missing = sorted(wanted - set(metrics))
             if missing:
                 raise ValueError(f"runner returned no {missing} for {spec.variant} seed {spec.seed}")
-            record = {"variant": spec.variant, "seed": spec.seed, "metrics": {k: float(metrics[k]) for k in METRICS},
+            record = {"variant": spec.variant, "seed": spec.seed, "metrics": {k: float(metrics[k]) for k in sorted(wanted)},
                       "seconds": round(time.perf_counter() - start, 1), "spec": spec.to_dict()}
             write_json_atomic(path, record)
             log(f"    overall {record['metrics']['overall']:.2f} cm in {record['seconds']:.0f} s -> {path}")
@@ -106,6 +113,7 @@ def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, flo
     if spec.variant == MEAN_POSE:
         return _mean_pose_metrics(shared(config=data, batch_size=spec.batch_size), spec.eval_clip_len)
     kwargs = dict(arch=spec.arch, overrides=dict(spec.overrides), metric_units="cm", recipe=f"ablation:{spec.variant}",
+                  encoder_from=spec.encoder_from, freeze_backbone=bool(spec.freeze_backbone),
                   optim=OptimConfig(lr=spec.lr, warmup_steps=spec.warmup_steps),
                   schedule=LossScheduleConfig(**spec.schedule) if spec.schedule else None)
     if spec.als is not None:
@@ -128,6 +136,13 @@ def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, flo
     test_dm = shared(config=test_data, batch_size=spec.eval_batch_size)
     L.Trainer(**trainer_kwargs).test(module, datamodule=test_dm, verbose=False)
     metrics = {k: float(module.last_metrics[v]) for k, v in METRICS.items()}
+    if spec.image_probe:
+        from epfv2_zoo.train.baseline import image_probe_metrics
+
+        probes = image_probe_metrics(module.model, test_dm.dataset("test"), batch_size=spec.eval_batch_size,
+                                     units="cm", modes=IMAGE_PROBES)
+        metrics |= {f"{p}/{k}": float(probes[p][v.removeprefix("test/")]) for p in IMAGE_PROBES
+                    for k, v in METRICS.items()}
     if spec.publish_dir is not None:
         _publish(module.model, dm.default_rig, Path(spec.publish_dir), spec, metrics)
     return metrics
