@@ -69,6 +69,32 @@ def test_stream_equals_batch(model):
                                rtol=1e-5)
 
 
+@pytest.mark.parametrize("mode", ["clip", "stream"])
+def test_onnx_export_matches_eager(model, mode, tmp_path):
+    """The LSTM's hidden and cell states are the stream graph's state (batch first); fed back past 8 frames."""
+    import numpy as np
+
+    from epfv2_zoo.export import check_export, export_onnx
+    from epfv2_zoo.runtime import OnnxTracker
+
+    exported = export_onnx(model, tmp_path / f"lstm_{mode}.onnx", mode, frames=2 if mode == "clip" else None)
+    for batch in (1, 3):  # the batch axis is dynamic, the LSTM's initial state included
+        report = check_export(model, exported, batch_size=batch, frames=3 if mode == "clip" else 10)
+        assert report.passed, report.summary()
+    if mode == "stream":
+        assert exported.state_pairs["next_lstm_cell"] == "lstm_cell" and "next_lstm_hidden" in report.max_abs_diff
+        images, _, pose = _clip(model, frames=10, batch=1)
+        tracker, runtime = model.stream(model.default_rig), OnnxTracker(exported.path)
+        for t in range(10):
+            ref = tracker.step(images[0, t], pose[0, t]).joints_headset[0].numpy()
+            out = runtime.step(images[0, t].numpy(), pose[0, t].numpy())
+            np.testing.assert_allclose(out.joints_headset[0], ref, atol=1e-4)
+        assert runtime.state["lstm_hidden"].shape == (1, model.lstm.num_layers, model.lstm.hidden_size)
+        assert "params" not in runtime.inputs  # no calibration input: the rig is unused
+        with pytest.raises(ValueError, match="does not read a rig"):
+            OnnxTracker(exported.path, rig={})
+
+
 def test_lstm_flops_are_counted():
     lstm = nn.LSTM(10, 20, num_layers=2, batch_first=True)
     assert lstm_flops(lstm, steps=5, batch=3) == 2 * 4 * 20 * ((10 + 20) + (20 + 20)) * 5 * 3

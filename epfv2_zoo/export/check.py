@@ -79,10 +79,17 @@ def _diff(a: Tensor, b: np.ndarray) -> float:
     return float((a.detach().double() - torch.from_numpy(np.asarray(b)).double()).abs().max())
 
 
+def _feed(session, names, values) -> dict[str, np.ndarray]:
+    """The inputs the graph declares: an input the model never reads (the rig of the LSTM baseline, which only the
+    unexported 2D proposal uses) is pruned from the graph by the exporter."""
+    declared = {i.name for i in session.get_inputs()}
+    return {n: np.asarray(x) for n, x in zip(names, values) if n in declared}
+
+
 def _check_clip(model: EPFv2, wrapper, session, clip: ClipInputs) -> dict[str, float]:
     subject = default_subject(wrapper, clip.images.shape[0])
     flat = wrapper.flat_inputs(clip.images, clip.world_from_headset, clip.rig, subject)
-    got = session.run(wrapper.output_names, {n: x.numpy() for n, x in zip(wrapper.input_names, flat)})
+    got = session.run(wrapper.output_names, _feed(session, wrapper.input_names, [x.numpy() for x in flat]))
     pose = clip.world_from_headset if wrapper.needs_pose else None
     with torch.no_grad():
         out = model(clip.images, clip.rig, pose, subject=subject)
@@ -99,7 +106,7 @@ def _check_stream(model: EPFv2, wrapper: StreamExportWrapper, session, clip: Cli
     for k in range(t):
         images, pose = clip.frame(k)
         flat = [x.numpy() for x in wrapper.flat_inputs(images, pose, clip.rig, subject)] + list(ort_state)
-        got = session.run(wrapper.output_names, dict(zip(wrapper.input_names, flat)))
+        got = session.run(wrapper.output_names, _feed(session, wrapper.input_names, flat))
         with torch.no_grad():
             out, state = model.forward_step(images, clip.rig, pose if wrapper.needs_pose else None, state, subject)
         ref = [getattr(out, n)[:, 0] for n in wrapper.pose_outputs] + wrapper.state_to_tensors(state)

@@ -9,8 +9,10 @@ ONNX graphs take and return plain tensors, so the wrappers unpack what the model
   distortion, poses, image sizes) stay inputs and may differ per sample;
 * the streaming state (:class:`~epfv2_zoo.models.epfv2.StreamState`) becomes explicit tensors, per temporal
   decoder layer ``i``: ``cache_keys_i`` / ``cache_values_i`` ``(B, H, window-1, Dh)`` and ``cache_valid_i``
-  ``(B, window-1)`` bool, plus ``previous_pose (B, 4, 4)`` and ``has_previous (B,)`` bool. Every state input
-  ``X`` has an output ``next_X``; a runtime without Python feeds ``next_X`` back as ``X`` on the next frame.
+  ``(B, window-1)`` bool, plus ``previous_pose (B, 4, 4)`` and ``has_previous (B,)`` bool; for the EgoBody3M LSTM
+  baseline (:class:`~epfv2_zoo.models.baselines.lstm.LSTMState`) ``lstm_hidden`` / ``lstm_cell`` ``(B, layers, H)``
+  (batch first, as every exported tensor) in place of the caches. Every state input ``X`` has an output ``next_X``;
+  a runtime without Python feeds ``next_X`` back as ``X`` on the next frame; zeros are the empty state.
 
 Outputs (headset frame: x left, y up, z forward; world frame: the dataset's; metres): ``joints_headset``,
 ``joints_world`` (models with a headset-pose query), ``proposal`` and ``cholesky`` (models with an uncertainty
@@ -41,6 +43,7 @@ from epfv2_zoo.geometry.cameras.base import in_image
 from epfv2_zoo.geometry.rig import Rig, RigBatch
 from epfv2_zoo.geometry.transforms import apply_transform, invert_transform
 from epfv2_zoo.layers.temporal_attention import KVCache
+from epfv2_zoo.models.baselines.lstm import LSTMState
 from epfv2_zoo.models.epfv2 import EPFv2, EPFv2Output, StreamState
 
 Tensor = torch.Tensor
@@ -185,20 +188,26 @@ class StreamExportWrapper(_ExportWrapper):
 
     ``images (B, V, C, H, W)``, ``world_from_headset (B, 4, 4)``, the rig tensors, ``subject``, then the state:
     ``previous_pose (B, 4, 4)``, ``has_previous (B,)`` bool, and per temporal layer ``i`` ``cache_keys_i``,
-    ``cache_values_i`` ``(B, H, window-1, Dh)``, ``cache_valid_i (B, window-1)`` bool. Outputs: this frame's
-    pose tensors (no T axis), then ``next_<state name>`` for every state input, in the same order.
+    ``cache_values_i`` ``(B, H, window-1, Dh)``, ``cache_valid_i (B, window-1)`` bool (an LSTM model:
+    ``lstm_hidden``, ``lstm_cell``). Outputs: this frame's pose tensors (no T axis), then ``next_<state name>`` for
+    every state input, in the same order.
     """
 
     def __init__(self, model: EPFv2, rig: Rig | RigBatch) -> None:
         super().__init__(model, rig)
         probe = model.init_stream_state(1)
+        #: The model's recurrence is an LSTM (the EgoBody3M baseline) rather than KV caches.
+        self.recurrent = isinstance(probe, LSTMState)
+        caches = [] if self.recurrent else probe.caches
         #: Indices of the decoder layers that keep a KV cache (temporal attention).
-        self.cache_layers = [i for i, c in enumerate(probe.caches) if c is not None]
-        self.num_layers = len(probe.caches)
+        self.cache_layers = [i for i, c in enumerate(caches) if c is not None]
+        self.num_layers = len(caches)
 
     @property
     def state_names(self) -> list[str]:
         names = ["previous_pose", "has_previous"]
+        if self.recurrent:
+            return names + ["lstm_hidden", "lstm_cell"]
         for i in self.cache_layers:
             names += [f"cache_keys_{i}", f"cache_values_{i}", f"cache_valid_{i}"]
         return names
@@ -216,17 +225,22 @@ class StreamExportWrapper(_ExportWrapper):
         """``{output name: input name}``: what to feed back on the next frame."""
         return {f"next_{n}": n for n in self.state_names}
 
-    def state_to_tensors(self, state: StreamState) -> list[Tensor]:
-        """A :class:`StreamState` as the flat state tensors (:attr:`state_names` order)."""
+    def state_to_tensors(self, state: StreamState | LSTMState) -> list[Tensor]:
+        """A :class:`StreamState` (or ``LSTMState``) as the flat state tensors (:attr:`state_names` order)."""
         flat = [state.previous_pose, state.has_previous]
+        if self.recurrent:  # nn.LSTM keeps (layers, B, H); exported tensors are batch first
+            return flat + [state.hidden.transpose(0, 1), state.cell.transpose(0, 1)]
         for i in self.cache_layers:
             flat += list(state.caches[i])
         return flat
 
-    def tensors_to_state(self, tensors: Sequence[Tensor]) -> StreamState:
+    def tensors_to_state(self, tensors: Sequence[Tensor]) -> StreamState | LSTMState:
         """Inverse of :meth:`state_to_tensors` (``frames_seen`` is not part of the exported state: 0)."""
         if len(tensors) != len(self.state_names):
             raise ValueError(f"expected {len(self.state_names)} state tensors {self.state_names}, got {len(tensors)}")
+        if self.recurrent:
+            return LSTMState(hidden=tensors[2].transpose(0, 1).contiguous(), cell=tensors[3].transpose(0, 1).contiguous(),
+                             previous_pose=tensors[0], has_previous=tensors[1])
         caches: list[KVCache | None] = [None] * self.num_layers
         for k, i in enumerate(self.cache_layers):
             caches[i] = KVCache(*tensors[2 + 3 * k: 5 + 3 * k])

@@ -106,10 +106,13 @@ class OnnxTracker:
             if "epfv2.rig" not in meta:
                 raise ValueError(f"{self.path} carries no rig (exported by an older epfv2_zoo): pass rig=FILE")
             rig_arrays = {k: np.asarray(v, np.float32) for k, v in json.loads(meta["epfv2.rig"]).items()}
-        else:
+        elif "params" in self.inputs:
             rig_arrays = rig_tensors(rig, self.view_models, json.loads(meta["epfv2.param_names"]),
                                      int(self.inputs["params"].shape[-1]))
-        self.rig = {k: np.repeat(v[:1], self.batch_size, axis=0) for k, v in rig_arrays.items()}
+        else:
+            raise ValueError(f"{self.path} does not read a rig (its model uses none of the calibration): omit rig=")
+        # only the rig tensors the graph reads (the exporter prunes inputs a model never uses)
+        self.rig = {k: np.repeat(v[:1], self.batch_size, axis=0) for k, v in rig_arrays.items() if k in self.inputs}
         self.needs_pose = "world_from_headset" in self.inputs
         self.reset()
 
