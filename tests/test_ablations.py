@@ -134,7 +134,7 @@ def test_table_rendering_and_files(tmp_path):
     assert "4.02 / 4.99 / 6.66 / 0.42" in als and "| better | better | yes | 3/3 |" in als
     assert summary["variants"]["als_lunc"]["seeds_better"] == [3, 3] and summary["variants"]["full"]["seeds_better"] is None
     assert "within noise" in md and "inconclusive" in md and "## Sequence length" in md and "## Backbone" not in md
-    assert "| Variant | Overall | MPJVE | Wrists | Shoulders | Legs | Feet | Paper (O / M / W / S / L / F) |" in md
+    assert "| Variant | Overall | MPJVE | Wrists | Shoulders | Legs | Feet | Paper (O / V / W / S / L / F) |" in md
     lstm = next(line for line in md.splitlines() if line.startswith("| EgoBody3M LSTM model |"))
     assert "5.18 / 0.54 / 6.14 / 2.80 / 8.40 / 10.25" in lstm and "| full | worse | worse | yes | 0/3 |" in lstm
     table1 = md[md.index("## Table 1"):md.index("## Table 2")]

@@ -157,6 +157,7 @@ _GROUPS = (("table1", "Table 1: EPFv2 against the baselines", _TABLE1_COLUMNS),
            ("diagnostic", "Diagnostics (not in the paper)", _COLUMNS))
 _NAMES = {"overall": "Overall", "mpjve": "MPJVE", "wrists": "Wrists", "shoulders": "Shoulders", "legs": "Legs",
           "feet": "Feet"}
+_ABBREVIATIONS = {"overall": "O", "mpjve": "V", "wrists": "W", "shoulders": "S", "legs": "L", "feet": "F"}
 
 
 def _group_rows(summary: dict[str, Any], group: str) -> list[tuple[str, dict[str, Any]]]:
@@ -195,7 +196,7 @@ def render_markdown(summary: dict[str, Any]) -> str:
         rows = _group_rows(summary, group)
         if not rows or all(r["group"] != group for _, r in rows):
             continue
-        paper_head = "Paper (" + " / ".join(_NAMES[c][0] if c != "shoulders" else "S" for c in columns) + ")"
+        paper_head = "Paper (" + " / ".join(_ABBREVIATIONS[c] for c in columns) + ")"
         header = ["Variant", *(_NAMES[c] for c in columns), paper_head, "vs", "Paper", "Synthetic", "Holds",
                   "Seeds better"]
         lines += [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
