@@ -231,3 +231,13 @@ def test_schedule_rows_and_results_written_before_a_spec_field_existed(tmp_path)
     path.write_text(json.dumps(record))
     with pytest.raises(ValueError, match="another run spec"):
         execute(study, tmp_path, runner=runner, log=lambda s: None)
+
+
+def test_cli_takes_the_encoder_and_says_how_to_make_a_missing_one(tmp_path, capsys):
+    from epfv2_zoo.cli import main
+
+    missing = tmp_path / "missing.ckpt"
+    assert main(["bench", "ablations", "--encoder", str(missing), "--only", "full", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert str(missing) in err and "epfv2 fit --config synthetic_heatmap" in err
+    assert not (tmp_path / "full").exists()

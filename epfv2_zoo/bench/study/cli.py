@@ -1,7 +1,7 @@
 """``epfv2 bench ablations`` and ``python benchmarks/ablations.py``: run the ablation study, write its report.
 
 ``--quick`` picks :data:`~epfv2_zoo.bench.study.definition.QUICK_BUDGET` (else ``DEFAULT_BUDGET``); ``--seeds``,
-``--steps`` and ``--only`` narrow it; ``--report-only`` rebuilds the report from the finished runs under ``--out``;
+``--steps`` and ``--only`` narrow it; ``--encoder`` points at the heatmap encoder; ``--report-only`` rebuilds the report from the finished runs under ``--out``;
 ``--list`` prints the variants as built. The module follows the zoo commands' contract (``HELP``,
 ``add_arguments``, ``run``).
 """
@@ -19,7 +19,8 @@ from epfv2_zoo.bench.study.definition import (DEFAULT_BUDGET, MEAN_POSE, QUICK_B
 from epfv2_zoo.bench.study.report import write_report
 from epfv2_zoo.bench.study.runner import execute, train_and_evaluate
 
-HELP = "Ablation study on the synthetic rig (Table 2, sequence length, backbones, ALS curve) beside the paper."
+HELP = ("The paper's Tables 1 and 2 in miniature on the synthetic rig (EPFv2 against EPFv1 and the EgoBody3M LSTM, "
+        "components, ALS, sequence length) beside the paper.")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,6 +29,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=None, help="model seeds (default: the budget's)")
     parser.add_argument("--steps", type=int, default=None, help="optimiser steps per run (default: the budget's)")
     parser.add_argument("--only", nargs="+", default=None, metavar="VARIANT", help="run only these variants")
+    parser.add_argument("--encoder", default=None, metavar="CKPT",
+                        help="the heatmap-pre-trained encoder every run loads (default: the budget's, "
+                             "runs/synthetic_heatmap/checkpoints/last.ckpt, written by `epfv2 fit --config "
+                             "synthetic_heatmap`)")
     parser.add_argument("--report-only", action="store_true", help="only rebuild the report from finished runs")
     parser.add_argument("--accelerator", default="cpu", help="Lightning accelerator of every run (cpu, gpu, auto)")
     parser.add_argument("--threads", type=int, default=None,
@@ -43,6 +48,8 @@ def study_from_args(args: argparse.Namespace) -> Study:
         budget = dataclasses.replace(budget, seeds=tuple(args.seeds))
     if args.steps:
         budget = dataclasses.replace(budget, steps=args.steps)
+    if getattr(args, "encoder", None):
+        budget = dataclasses.replace(budget, encoder_from=args.encoder)
     study = paper_study(budget)
     return study.select(args.only) if args.only else study
 
