@@ -1,4 +1,4 @@
-"""ONNX export of EPFv2 (clip and streaming modes) and onnxruntime checks (the latency benchmark is epfv2_zoo.bench.latency).
+"""ONNX export of EPFv2 (clip and streaming modes) and onnxruntime checks (latency: :mod:`epfv2_zoo.bench.latency`).
 
 * :func:`export_onnx` writes a graph with flat tensor inputs (:mod:`epfv2_zoo.export.wrappers`), dynamic batch;
 * :func:`check_export` compares it with the eager model under onnxruntime (:class:`CheckReport`);

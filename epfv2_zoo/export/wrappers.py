@@ -239,8 +239,8 @@ class StreamExportWrapper(_ExportWrapper):
         if len(tensors) != len(self.state_names):
             raise ValueError(f"expected {len(self.state_names)} state tensors {self.state_names}, got {len(tensors)}")
         if self.recurrent:
-            return LSTMState(hidden=tensors[2].transpose(0, 1).contiguous(), cell=tensors[3].transpose(0, 1).contiguous(),
-                             previous_pose=tensors[0], has_previous=tensors[1])
+            hidden, cell = (t.transpose(0, 1).contiguous() for t in tensors[2:4])
+            return LSTMState(hidden=hidden, cell=cell, previous_pose=tensors[0], has_previous=tensors[1])
         caches: list[KVCache | None] = [None] * self.num_layers
         for k, i in enumerate(self.cache_layers):
             caches[i] = KVCache(*tensors[2 + 3 * k: 5 + 3 * k])

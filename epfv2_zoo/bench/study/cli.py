@@ -1,7 +1,8 @@
 """``epfv2 bench ablations`` and ``python benchmarks/ablations.py``: run the ablation study, write its report.
 
 ``--quick`` picks :data:`~epfv2_zoo.bench.study.definition.QUICK_BUDGET` (else ``DEFAULT_BUDGET``); ``--seeds``,
-``--steps`` and ``--only`` narrow it; ``--encoder`` points at the heatmap encoder; ``--report-only`` rebuilds the report from the finished runs under ``--out``;
+``--steps`` and ``--only`` narrow it; ``--encoder`` points at the heatmap encoder; ``--report-only`` rebuilds the
+report from the finished runs under ``--out``;
 ``--list`` prints the variants as built. The module follows the zoo commands' contract (``HELP``,
 ``add_arguments``, ``run``).
 """

@@ -161,7 +161,7 @@ _ABBREVIATIONS = {"overall": "O", "mpjve": "V", "wrists": "W", "shoulders": "S",
 
 
 def _group_rows(summary: dict[str, Any], group: str) -> list[tuple[str, dict[str, Any]]]:
-    """The rows of a table: the group's variants, with the shared rows (mean pose, full, ALS) where a table shows them."""
+    """The rows of a table: the group's variants, with the shared rows (mean pose, full, ALS) where it shows them."""
     variants, b = summary["variants"], summary["budget"]
     rows = [(n, r) for n, r in variants.items() if r["group"] == group]
     if not rows:

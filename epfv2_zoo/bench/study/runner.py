@@ -78,11 +78,13 @@ def execute(study: Study, out: str | Path, runner: Runner | None = None,
             log(f"[{i}/{len(specs)}] {spec.variant} seed {spec.seed}: {spec.steps} steps ...")
             start = time.perf_counter()
             metrics = runner(spec)
-            wanted = set(METRICS) | ({f"{p}/{m}" for p in IMAGE_PROBES for m in METRICS} if spec.image_probe else set())
+            probed = {f"{p}/{m}" for p in IMAGE_PROBES for m in METRICS} if spec.image_probe else set()
+            wanted = set(METRICS) | probed
             missing = sorted(wanted - set(metrics))
             if missing:
                 raise ValueError(f"runner returned no {missing} for {spec.variant} seed {spec.seed}")
-            record = {"variant": spec.variant, "seed": spec.seed, "metrics": {k: float(metrics[k]) for k in sorted(wanted)},
+            record = {"variant": spec.variant, "seed": spec.seed,
+                      "metrics": {k: float(metrics[k]) for k in sorted(wanted)},
                       "seconds": round(time.perf_counter() - start, 1), "spec": spec.to_dict()}
             write_json_atomic(path, record)
             log(f"    overall {record['metrics']['overall']:.2f} cm in {record['seconds']:.0f} s -> {path}")
