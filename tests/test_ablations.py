@@ -17,6 +17,15 @@ from epfv2_zoo.models.backbones import list_backbones
 from epfv2_zoo.models.registry import get_config
 
 
+@pytest.fixture
+def quick(tmp_path):
+    """QUICK_BUDGET with an encoder file that exists (the executor checks it before any run; the fake runners below
+    never read it)."""
+    encoder = tmp_path / "encoder.ckpt"
+    encoder.write_bytes(b"")
+    return dataclasses.replace(QUICK_BUDGET, encoder_from=str(encoder))
+
+
 @pytest.mark.parametrize("budget", [QUICK_BUDGET, DEFAULT_BUDGET], ids=["quick", "default"])
 def test_every_variant_is_a_valid_override_set_of_one_model(budget):
     study = paper_study(budget)
@@ -119,8 +128,8 @@ class CountingRunner:
         return fake_metrics(spec)
 
 
-def test_table_rendering_and_files(tmp_path):
-    study = paper_study(dataclasses.replace(QUICK_BUDGET, seeds=(0, 1, 2)))
+def test_table_rendering_and_files(tmp_path, quick):
+    study = paper_study(dataclasses.replace(quick, seeds=(0, 1, 2)))
     study = study.select([v.name for v in study.variants if v.name != "no_uncertainty"])
     results = execute(study, tmp_path, runner=CountingRunner(), log=lambda s: None)
     summary = write_report(study, results, tmp_path)
@@ -149,15 +158,15 @@ def test_table_rendering_and_files(tmp_path):
     assert [p["unlabeled_sequences"] for p in summary["als_curve"]] == list(QUICK_BUDGET.als_pool_sizes)
     assert summary["teacher"] is not None
     # a partial study renders its missing rows as "not run"
-    partial = summarise(paper_study(QUICK_BUDGET), {k: results[k] for k in ("full", "kpt_head")})
+    partial = summarise(paper_study(quick), {k: results[k] for k in ("full", "kpt_head")})
     assert "| w/o uncertainty | not run |" in render_markdown(partial)
     # a study run with --only and without the full model still renders (a seed split over processes)
-    only = paper_study(QUICK_BUDGET).select(["seq_len_2", "als_lunc"])
+    only = paper_study(quick).select(["seq_len_2", "als_lunc"])
     assert "| sequence length 2 |" in render_markdown(summarise(only, {"seq_len_2": results["seq_len_2"]}))
 
 
-def test_finished_runs_are_not_recomputed(tmp_path):
-    study = paper_study(QUICK_BUDGET).select(["full", "kpt_head", "als_lunc"])
+def test_finished_runs_are_not_recomputed(tmp_path, quick):
+    study = paper_study(quick).select(["full", "kpt_head", "als_lunc"])
     runner = CountingRunner()
     first = execute(study, tmp_path, runner=runner, log=lambda s: None)
     assert runner.calls == [(TEACHER, 0), ("full", 0), ("kpt_head", 0), ("als_lunc", 0)]
@@ -172,7 +181,7 @@ def test_finished_runs_are_not_recomputed(tmp_path):
     assert runner.calls == [(TEACHER, 0), ("kpt_head", 0)]
     assert not list(tmp_path.rglob(".tmp-*")), "atomic writes leave no temporary files"
     runner.calls.clear()
-    changed = paper_study(dataclasses.replace(QUICK_BUDGET, steps=7)).select(["kpt_head", "full"])
+    changed = paper_study(dataclasses.replace(quick, steps=7)).select(["kpt_head", "full"])
     result_path(tmp_path, "kpt_head", 0).unlink()
     with pytest.raises(ValueError, match="another run spec"):  # checked before anything runs
         execute(changed, tmp_path, runner=runner, log=lambda s: None)
@@ -215,8 +224,8 @@ def test_micro_end_to_end_through_the_real_training_code(tmp_path):
     assert sum("skipped" in line for line in logs) == 3
 
 
-def test_schedule_rows_and_results_written_before_a_spec_field_existed(tmp_path):
-    study = paper_study(QUICK_BUDGET).select(["full", "full_mse_only"])
+def test_schedule_rows_and_results_written_before_a_spec_field_existed(tmp_path, quick):
+    study = paper_study(quick).select(["full", "full_mse_only"])
     specs = {s.variant: s for s in run_specs(study, tmp_path)}
     assert specs["full"].schedule is None and specs["full_mse_only"].schedule == {"w_d_start": 1.0, "w_d_end": 1.0}
     execute(study, tmp_path, runner=CountingRunner(), log=lambda s: None)
