@@ -127,16 +127,19 @@ class Budget:
             raise ValueError(f"clip_len ({self.clip_len}) exceeds sequence_length ({self.sequence_length})")
         if any(n < 0 for n in self.als_pool_sizes) or self.unlabeled_sequences < 1:
             raise ValueError("ALS pool sizes must be >= 0 and unlabeled_sequences >= 1")
-        if self.encoder_from is not None and self.teacher_backbone != self._backbone():
-            raise ValueError(f"teacher_backbone {self.teacher_backbone!r} cannot load encoder_from (a "
-                             f"{self._backbone()!r} encoder)")
         if self.freeze_backbone and self.encoder_from is None:
             raise ValueError("freeze_backbone without encoder_from would freeze a random backbone")
-        if self.encoder_from is not None and self.other_backbone not in (None, self._backbone()):
-            raise ValueError(f"other_backbone {self.other_backbone!r} cannot load encoder_from (a {self._backbone()!r} "
-                             "encoder): set other_backbone=None")
+        if self.encoder_from is not None:
+            base = self.backbone_name()
+            if self.teacher_backbone != base:
+                raise ValueError(f"teacher_backbone {self.teacher_backbone!r} cannot load encoder_from (a {base!r} "
+                                 "encoder)")
+            if self.other_backbone not in (None, base):
+                raise ValueError(f"other_backbone {self.other_backbone!r} cannot load encoder_from (a {base!r} "
+                                 "encoder): set other_backbone=None")
 
-    def _backbone(self) -> str:
+    def backbone_name(self) -> str:
+        """The backbone of the budget's model (``arch`` with :meth:`base_overrides`)."""
         from epfv2_zoo.models.registry import get_config
 
         return get_config(self.arch, **self.base_overrides()).backbone.name
@@ -292,9 +295,7 @@ _BACKBONE_CAPACITY = ("test_resnet", "mobilenetv4_conv_small", "resnet18", "resn
 
 
 def _backbone_direction(b: Budget) -> Literal["better", "worse"] | None:
-    from epfv2_zoo.models.registry import get_config
-
-    base = get_config(b.arch, **b.base_overrides()).backbone.name
+    base = b.backbone_name()
     if base not in _BACKBONE_CAPACITY or b.other_backbone not in _BACKBONE_CAPACITY:
         return None
     return "better" if _BACKBONE_CAPACITY.index(b.other_backbone) > _BACKBONE_CAPACITY.index(base) else "worse"
