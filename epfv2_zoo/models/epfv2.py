@@ -18,7 +18,6 @@ keypoints): nothing is detached except, softly, the uncertainty head's input (``
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import torch
@@ -27,25 +26,15 @@ from torch import nn
 from epfv2_zoo.body import Skeleton
 from epfv2_zoo.geometry.rig import RigBatch, normalize_pixels, project_to_views
 from epfv2_zoo.geometry.rig_batch import ViewProjector
-from epfv2_zoo.geometry.transforms import apply_transform, check_rigid
+from epfv2_zoo.geometry.transforms import apply_transform
 from epfv2_zoo.layers.cholesky import soft_detach
 from epfv2_zoo.layers.mlp import MLP
 from epfv2_zoo.models.config import EPFv2Config
 from epfv2_zoo.models.heads import ProposalHead, RefineOutput, UncertaintyHead
 from epfv2_zoo.models.query import PoseQuery
+from epfv2_zoo.models.validation import validate_inputs
 
 Tensor = torch.Tensor
-
-
-def check_image_range(images: Tensor) -> None:
-    """``ValueError`` unless every value of ``images`` is finite and in [0, 1] (the usual 0-255 mistake is named)."""
-    lo, hi = (float(v) for v in torch.aminmax(images.detach()))
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ValueError("images contain non-finite values (NaN or inf)")
-    if lo < 0.0 or hi > 1.0:
-        hint = (" They look like 0-255 pixel values: divide by 255." if hi > 1.0 and lo >= 0.0 and hi <= 255.0
-                else " Scale them to [0, 1]; the model normalises internally.")
-        raise ValueError(f"images must be in [0, 1], got values in [{lo:.4g}, {hi:.4g}].{hint}")
 
 
 @dataclass
@@ -213,8 +202,8 @@ class EPFv2(nn.Module):
                            has_previous=torch.zeros(batch_size, dtype=torch.bool, device=device))
 
     def forward_step(self, images: Tensor, rig: RigBatch, world_from_headset: Tensor | None, state: StreamState,
-                     subject: Tensor | None = None, projector: ViewProjector | None = None
-                     ) -> tuple[EPFv2Output, StreamState]:
+                     subject: Tensor | None = None, projector: ViewProjector | None = None, validate: bool = True,
+                     features: tuple[Tensor, Tensor] | None = None) -> tuple[EPFv2Output, StreamState]:
         """One frame of causal inference with an explicit KV cache; equals :meth:`forward` on the whole sequence.
 
         Args:
@@ -222,15 +211,19 @@ class EPFv2(nn.Module):
                 :meth:`init_stream_state` or the previous call.
             projector: ``ViewProjector(rig)`` built once for a stream of frames (what ``stream()``'s tracker
                 passes), or None to build it in this call.
+            validate: False skips :meth:`validate_inputs` (a compiled tracker checks the frame before the graph).
+            features: this frame's ``model.encode(images[:, None])``, computed elsewhere (an encoder on another
+                device, a benchmark of the decoder alone), or None to run the backbone here.
 
         Returns:
             This frame's outputs with a T axis of 1, and the new state.
         """
         x = images[:, None]
         w = None if world_from_headset is None else world_from_headset[:, None]
-        self.validate_inputs(x, rig, w, None)
+        if validate:
+            self.validate_inputs(x, rig, w, None)
         b = images.shape[0]
-        feats, pos = self.encode(x)
+        feats, pos = self.encode(x) if features is None else features
         q = self.query(feats, w, subject, previous=state.previous_pose, has_previous=state.has_previous)[:, 0]
         f = feats[:, 0]
         new_caches = []
@@ -252,9 +245,10 @@ class EPFv2(nn.Module):
         return out, StreamState(caches=new_caches, previous_pose=prev, has_previous=has_prev,
                                 frames_seen=state.frames_seen + 1)
 
-    def stream(self, rig=None, batch_size: int = 1) -> "StreamingTracker":
+    def stream(self, rig=None, batch_size: int = 1, compile: bool | str = False) -> "StreamingTracker":
         """A frame-by-frame tracker for ``rig`` (a :class:`~epfv2_zoo.geometry.rig.Rig` or ``RigBatch``; default
-        :attr:`default_rig`)."""
+        :attr:`default_rig`). ``compile``: run each step as one ``torch.compile`` graph (see
+        :class:`~epfv2_zoo.models.streaming.StreamingTracker`)."""
         from epfv2_zoo.models.streaming import StreamingTracker
 
         if rig is None:
@@ -262,42 +256,11 @@ class EPFv2(nn.Module):
         if rig is None:
             raise ValueError(f"model {self.cfg.name!r} has no default_rig: pass the rig of your headset, "
                              "model.stream(Rig.load('rig.json'))")
-        return StreamingTracker(self, rig, batch_size=batch_size)
+        return StreamingTracker(self, rig, batch_size=batch_size, compile=compile)
 
     # ----------------------------------------------------------------------------------------------- validation
     def validate_inputs(self, images: Tensor, rig: RigBatch | None, world_from_headset: Tensor | None,
-                        frame_valid: Tensor | None) -> None:
-        """Raise ``ValueError`` with a clear message for inputs this model cannot take."""
-        cfg = self.cfg
-        if not isinstance(images, Tensor) or images.dim() != 6:
-            shape = tuple(images.shape) if isinstance(images, Tensor) else type(images).__name__
-            raise ValueError(f"images must be a tensor (B, T, V, C, H, W), got {shape}")
-        b, t, v, c, h, w = images.shape
-        if rig is None:
-            raise ValueError("a rig (RigBatch) is required: the refinement stage projects the proposal into every view")
-        if v != cfg.num_views:
-            raise ValueError(f"model {cfg.name!r} takes {cfg.num_views} views, got {v}")
-        if rig.headset_from_camera.shape[:2] != (b, v):
-            raise ValueError(f"rig describes {tuple(rig.headset_from_camera.shape[:2])} (batch, views); "
-                             f"images have ({b}, {v})")
-        if c != cfg.backbone.in_chans:
-            raise ValueError(f"model {cfg.name!r} takes {cfg.backbone.in_chans}-channel images, got {c}")
-        if (h, w) != tuple(cfg.image_size):
-            raise ValueError(f"model {cfg.name!r} takes images of (H, W) = {tuple(cfg.image_size)}, got {(h, w)}; "
-                             "resize the inputs (the data loaders update the calibration) or change config.image_size")
-        if t > cfg.max_frames:
-            raise ValueError(f"clip of {t} frames exceeds max_frames={cfg.max_frames}; split it or stream it")
-        if not images.is_floating_point():
-            raise ValueError(f"images must be floating point in [0, 1], got dtype {images.dtype} (8-bit images: "
-                             "images.float() / 255)")
-        if not torch.jit.is_tracing():  # a traced graph would bake the check's outcome in as a constant
-            check_image_range(images)
-        if world_from_headset is not None:
-            if world_from_headset.shape != (b, t, 4, 4):
-                raise ValueError(f"world_from_headset must be (B, T, 4, 4) = {(b, t, 4, 4)}, "
-                                 f"got {tuple(world_from_headset.shape)}")
-            check_rigid(world_from_headset, "world_from_headset", atol=1e-3)
-        elif self.query.needs_headset_pose:
-            raise ValueError(f"model {cfg.name!r} builds its query from the headset pose: pass world_from_headset")
-        if frame_valid is not None and frame_valid.shape != (b, t):
-            raise ValueError(f"frame_valid must be (B, T) = {(b, t)}, got {tuple(frame_valid.shape)}")
+                        frame_valid: Tensor | None, values: bool = True) -> None:
+        """Raise ``ValueError`` with a clear message for inputs this model cannot take
+        (:func:`epfv2_zoo.models.validation.validate_inputs`)."""
+        validate_inputs(self, images, rig, world_from_headset, frame_valid, values)

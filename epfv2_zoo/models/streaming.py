@@ -3,14 +3,22 @@
 The tracker keeps the per-layer KV caches (the last ``window - 1`` frames) and the previous headset pose, so each
 :meth:`StreamingTracker.step` costs one frame of compute; its outputs equal the causal batch forward of the same
 frames, also past the window length.
+
+``model.stream(rig, compile=True)`` runs the step's network part as one ``torch.compile`` graph. In eager mode a
+decoder + heads step dispatches about 500 small operators whose per-call overhead, not their arithmetic, is the
+frame's cost on a CPU (docs/results/decoder_step.md); inductor fuses them into a few C++ kernels.
 """
 
 from __future__ import annotations
+
+import contextlib
+import dataclasses
 
 import torch
 
 from epfv2_zoo.geometry.rig import Rig, RigBatch
 from epfv2_zoo.geometry.rig_batch import ViewProjector
+from epfv2_zoo.models.validation import check_frame_values, frame_value_stats
 
 Tensor = torch.Tensor
 
@@ -30,15 +38,51 @@ def check_rig_fits(cfg, rig: Rig) -> None:
                          f"resize the images and the rig (rig.resized({w}, {h}) keeps the calibration exact)")
 
 
+def packed_state(state):
+    """``state`` (dataclasses, named tuples and lists of tensors: ``StreamState``, ``LSTMState``) with every tensor
+    copied to row-major strides. A compiled step specialises on strides, including those of size-1 dimensions
+    (which ``contiguous()`` leaves alone); the step's own outputs (a KV cache sliced from its window, a broadcast
+    identity pose at the start) would otherwise differ from frame to frame and recompile it."""
+    if isinstance(state, Tensor):
+        return state.clone(memory_format=torch.contiguous_format)
+    if isinstance(state, list):
+        return [packed_state(x) for x in state]
+    if isinstance(state, tuple) and hasattr(state, "_fields"):  # KVCache
+        return type(state)(*(packed_state(x) for x in state))
+    if dataclasses.is_dataclass(state):
+        return dataclasses.replace(state, **{f.name: packed_state(getattr(state, f.name))
+                                             for f in dataclasses.fields(state)})
+    return state
+
+
+def row_major(x: Tensor | None) -> Tensor | None:
+    """``x`` with row-major strides: a view when it is contiguous (where only the strides of size-1 dimensions can
+    differ, and a compiled graph would still recompile for them), else a copy."""
+    if x is None or not x.is_contiguous():
+        return None if x is None else x.contiguous()
+    strides = [1] * x.dim()
+    for d in range(x.dim() - 2, -1, -1):
+        strides[d] = strides[d + 1] * x.shape[d + 1]
+    return x if list(x.stride()) == strides else x.as_strided(x.shape, strides)
+
+
 class StreamingTracker:
     """Stateful wrapper over :meth:`EPFv2.forward_step` for one rig and a fixed batch size.
 
     What depends on the rig alone is done once here, not per frame: the rig's fit to the model is checked and its
     :class:`~epfv2_zoo.geometry.rig_batch.ViewProjector` (``camera_from_headset``, the camera models' validity
     constants) is built. Each frame's own inputs (images, headset pose) are still checked on every step.
+
+    ``compile``: False runs the step eagerly. True compiles it with inductor (on a CPU: frozen weights and the C++
+    wrapper, i.e. it needs a C++ compiler); a string names another ``torch.compile`` backend (``"aot_eager"``
+    checks the graph capture without code generation). The first step compiles (tens of seconds on a CPU); the
+    graph holds the weights of that moment, so a step after the weights changed raises (build a new tracker). The
+    frame gets the same checks and errors as in the eager step: its shapes before the graph, its values (image range,
+    pose rigidity) computed inside it and checked before the new state is kept. Outputs equal the eager step's to
+    float32 rounding.
     """
 
-    def __init__(self, model, rig: Rig | RigBatch, batch_size: int = 1) -> None:
+    def __init__(self, model, rig: Rig | RigBatch, batch_size: int = 1, compile: bool | str = False) -> None:
         self.model = model
         if isinstance(rig, Rig):
             check_rig_fits(model.cfg, rig)
@@ -50,25 +94,95 @@ class StreamingTracker:
         with torch.no_grad():
             self.projector = ViewProjector(self.rig)
         self.batch_size = batch_size
+        self.compiled = None
+        if compile:
+            self.compiled = self._compile(compile)
         self.reset()
+
+    def _compile(self, backend: bool | str):
+        """The compiled ``(images, pose, state, subject) -> (out, state)`` network step (``state.frames_seen`` is
+        kept out of the graph: a Python int in it would be a constant, and every frame a recompilation)."""
+        model, rig, projector = self.model, self.rig, self.projector
+        if any(isinstance(m, torch.nn.RNNBase) for m in model.modules()):
+            raise ValueError(f"model {model.cfg.name!r} has an LSTM, which torch.compile cannot capture in one graph: "
+                             "track it without compile=True")
+        self._weights = [(t, t._version) for t in (*model.parameters(), *model.buffers())]
+        self._compiled_kinds: set = set()
+        # One eager step on a blank frame first: it fills the constants the model builds lazily (FK level plans,
+        # RoPE tables, positional encodings), so the graph reads them instead of tracing a cache miss that the
+        # next call would fail the guard of, recompiling.
+        param = next(model.parameters())
+        h, w = model.cfg.image_size
+        blank = torch.zeros(self.batch_size, model.cfg.num_views, model.cfg.backbone.in_chans, h, w,
+                            device=param.device, dtype=param.dtype)
+        pose = torch.eye(4, device=param.device, dtype=param.dtype).expand(self.batch_size, 4, 4)
+        with torch.no_grad():
+            model.forward_step(blank, rig, pose if model.query.needs_headset_pose else None,
+                               model.init_stream_state(self.batch_size, param.device, param.dtype),
+                               projector=projector, validate=False)
+
+        def step(images, world_from_headset, state, subject, features):
+            extra = {} if features is None else {"features": features}
+            out, new_state = model.forward_step(images, rig, world_from_headset, state, subject, projector=projector,
+                                                validate=False, **extra)
+            return out, packed_state(new_state), frame_value_stats(images, world_from_headset)
+
+        if backend is True:
+            on_cpu = next(model.parameters()).device.type == "cpu"
+            options = {"freezing": True, "cpp_wrapper": True} if on_cpu else {"freezing": True}
+            return torch.compile(step, backend="inductor", fullgraph=True, dynamic=False, options=options)
+        return torch.compile(step, backend=backend, fullgraph=True, dynamic=False)
+
+    def _compiled_step(self, images: Tensor, world_from_headset: Tensor | None, subject: Tensor | None, features):
+        if any(t._version != v for t, v in self._weights):
+            raise RuntimeError("the model's weights changed after this compiled tracker was built (its graph holds "
+                               "the old ones): build a new one, model.stream(rig, compile=True)")
+        self.model.validate_inputs(images[:, None], self.rig,
+                                   None if world_from_headset is None else world_from_headset[:, None], None,
+                                   values=False)
+        seen = self.state.frames_seen
+        # Once a call of this kind has compiled, dynamo's guards (about 0.3 ms a frame on a CPU, a tenth of the
+        # step) are skipped: the tracker fixes what they check (shapes, dtypes and strides of every input, the rig,
+        # the weights); a new kind of call (features given or not, ...) still runs them.
+        kind = (features is None, world_from_headset is None, None if subject is None else subject.shape,
+                self.model.training, torch.is_inference_mode_enabled())
+        stance = (torch.compiler.set_stance(skip_guard_eval_unsafe=True) if kind in self._compiled_kinds
+                  else contextlib.nullcontext())
+        try:
+            with stance:
+                out, state, values = self.compiled(
+                    row_major(images), row_major(world_from_headset), dataclasses.replace(self.state, frames_seen=0),
+                    row_major(subject), None if features is None else tuple(row_major(f) for f in features))
+        except torch._dynamo.exc.BackendCompilerFailed as err:
+            raise RuntimeError(f"compiling the tracker's step failed ({type(err.inner_exception).__name__}: "
+                               f"{err.inner_exception}); track without compile=True, or install a C++ compiler "
+                               "for inductor") from err
+        self._compiled_kinds.add(kind)
+        check_frame_values(values)  # raises before the state is kept, as the eager step would have
+        return out, dataclasses.replace(state, frames_seen=seen + 1)
 
     def reset(self) -> None:
         """Forget the history: the next step starts a new sequence."""
         param = next(self.model.parameters())
         self.state = self.model.init_stream_state(self.batch_size, device=param.device, dtype=param.dtype)
+        if self.compiled is not None:
+            self.state = packed_state(self.state)
 
     @property
     def frames_seen(self) -> int:
         return self.state.frames_seen
 
     @torch.no_grad()
-    def step(self, images: Tensor, world_from_headset: Tensor | None = None, subject: Tensor | None = None):
+    def step(self, images: Tensor, world_from_headset: Tensor | None = None, subject: Tensor | None = None,
+             features: tuple[Tensor, Tensor] | None = None):
         """Consume one frame and return its pose (an ``EPFv2Output`` with shapes ``(B, ...)``).
 
         Args:
             images: ``(V, C, H, W)`` or ``(B, V, C, H, W)`` in [0, 1].
             world_from_headset: ``(4, 4)`` or ``(B, 4, 4)`` (m), required by headset-query models.
             subject: ``(B, K)`` identity metadata when the model uses it.
+            features: (EPFv2 models) this frame's ``model.encode(images[:, None])`` when the backbone ran
+                elsewhere; None runs it here.
         """
         if images.dim() == 4:
             images = images[None]
@@ -78,6 +192,10 @@ class StreamingTracker:
         images = images.to(device=param.device, dtype=param.dtype)
         if world_from_headset is not None:
             world_from_headset = world_from_headset.to(device=param.device, dtype=param.dtype)
-        out, self.state = self.model.forward_step(images, self.rig, world_from_headset, self.state, subject,
-                                                  projector=self.projector)
+        if self.compiled is not None:
+            out, self.state = self._compiled_step(images, world_from_headset, subject, features)
+        else:
+            extra = {} if features is None else {"features": features}
+            out, self.state = self.model.forward_step(images, self.rig, world_from_headset, self.state, subject,
+                                                      projector=self.projector, **extra)
         return out.frame(0)

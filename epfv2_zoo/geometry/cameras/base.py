@@ -102,7 +102,9 @@ def check_param_shape(cls: type[CameraModel], params: Tensor) -> None:
         raise ValueError(
             f"{cls.name} expects {cls.num_params()} parameters {cls.param_names}, got shape {tuple(params.shape)}"
         )
-    if not torch.isfinite(params).all():
+    # A compiled tracker's graph cannot branch on values; its rig was checked when it was built (the rig's own
+    # parameters, constant for the tracker's life, went through this check in its eager warm-up step).
+    if not torch.compiler.is_compiling() and not torch.isfinite(params).all():
         raise ValueError(f"{cls.name} parameters contain non-finite values")
 
 

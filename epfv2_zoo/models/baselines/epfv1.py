@@ -112,11 +112,12 @@ class EPFv1(BaselineModel):
                            has_previous=torch.zeros(batch_size, dtype=torch.bool, device=device))
 
     def forward_step(self, images: Tensor, rig: RigBatch, world_from_headset: Tensor | None, state: StreamState,
-                     subject: Tensor | None = None, projector=None) -> tuple[EPFv2Output, StreamState]:
+                     subject: Tensor | None = None, projector=None, validate: bool = True) -> tuple[EPFv2Output, StreamState]:
         """One frame ``images (B, V, C, H, W)``: the batch forward of that frame (T axis of 1) and the next state
         (``projector``: the tracker's prebuilt ``ViewProjector`` of ``rig``, or None)."""
         x, pose = images[:, None], None if world_from_headset is None else world_from_headset[:, None]
-        self.validate_inputs(x, rig, pose, None)
+        if validate:  # False: a compiled tracker checked the frame before its graph
+            self.validate_inputs(x, rig, pose, None)
         out = self._run(x, rig, pose, projector)
         prev, has_prev = self.next_pose(world_from_headset, state.previous_pose, state.has_previous)
         return out, StreamState(caches=[], previous_pose=prev, has_previous=has_prev, frames_seen=state.frames_seen + 1)

@@ -119,12 +119,13 @@ class EgoBody3MLSTM(BaselineModel):
                          has_previous=torch.zeros(batch_size, dtype=torch.bool, device=device))
 
     def forward_step(self, images: Tensor, rig: RigBatch, world_from_headset: Tensor | None, state: LSTMState,
-                     subject: Tensor | None = None, projector=None) -> tuple[EPFv2Output, LSTMState]:
+                     subject: Tensor | None = None, projector=None, validate: bool = True) -> tuple[EPFv2Output, LSTMState]:
         """One frame ``images (B, V, C, H, W)``; equals :meth:`forward` on the whole sequence (same LSTM recurrence).
         ``projector``: the tracker's prebuilt ``ViewProjector`` of ``rig``, or None."""
         x = images[:, None]
         w = None if world_from_headset is None else world_from_headset[:, None]
-        self.validate_inputs(x, rig, w, None)
+        if validate:  # False: a compiled tracker checked the frame before its graph
+            self.validate_inputs(x, rig, w, None)
         seq = self._inputs(x, w, subject, previous=state.previous_pose, has_previous=state.has_previous)
         hidden, (h, c) = self.lstm(seq, (state.hidden, state.cell))
         joints = self._keypoints(hidden)

@@ -1,0 +1,100 @@
+"""What a model checks about its inputs, with the errors a user mistake gets (shared by EPFv2 and the baselines).
+
+:func:`validate_inputs` checks shapes, dtypes and the rig (plain Python, no tensor work) and then the values: the
+images must be finite and in [0, 1], the headset pose finite and rigid. The value checks read every pixel and do a
+few dozen small tensor ops on the pose; a compiled tracker computes them inside its graph instead
+(:func:`frame_value_stats`) and raises the same errors from the returned numbers (:func:`check_frame_values`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from epfv2_zoo.geometry.transforms import check_rigid, rigidity_error, rigidity_message
+
+Tensor = torch.Tensor
+
+#: Tolerance of the headset pose's rigidity (poses read from files with a few decimals pass).
+POSE_ATOL = 1e-3
+POSE_NAME = "world_from_headset"
+
+
+def image_range_message(lo: float, hi: float) -> str | None:
+    """The ``ValueError`` message for images whose values span ``[lo, hi]``, or None when that is fine."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return "images contain non-finite values (NaN or inf)"
+    if lo < 0.0 or hi > 1.0:
+        hint = (" They look like 0-255 pixel values: divide by 255." if hi > 1.0 and lo >= 0.0 and hi <= 255.0
+                else " Scale them to [0, 1]; the model normalises internally.")
+        return f"images must be in [0, 1], got values in [{lo:.4g}, {hi:.4g}].{hint}"
+    return None
+
+
+def check_image_range(images: Tensor) -> None:
+    """``ValueError`` unless every value of ``images`` is finite and in [0, 1] (the usual 0-255 mistake is named)."""
+    message = image_range_message(*(float(v) for v in torch.aminmax(images.detach())))
+    if message:
+        raise ValueError(message)
+
+
+def frame_value_stats(images: Tensor, world_from_headset: Tensor | None) -> Tensor:
+    """``(3,)`` float64: the images' min and max and the headset pose's largest deviation from a rigid motion (0
+    without a pose); NaN or inf propagate. What :func:`validate_inputs` checks on values, as one tensor."""
+    lo, hi = torch.aminmax(images.detach())
+    if world_from_headset is None:
+        err = torch.zeros((), dtype=torch.float64, device=images.device)
+    else:  # NaN when any entry is not finite: the translation is not part of the rigidity error
+        pose = world_from_headset.detach().double()
+        err = torch.where(torch.isfinite(pose).all(), rigidity_error(pose).amax(), math.nan)
+    return torch.stack((lo.double(), hi.double(), err))
+
+
+def check_frame_values(stats: Tensor) -> None:
+    """Raise what :func:`validate_inputs` raises for the values summarised by :func:`frame_value_stats`."""
+    lo, hi, err = stats.tolist()
+    message = image_range_message(lo, hi) or rigidity_message(POSE_NAME, err, POSE_ATOL)
+    if message:
+        raise ValueError(message)
+
+
+def validate_inputs(model, images: Tensor, rig, world_from_headset: Tensor | None, frame_valid: Tensor | None,
+                    values: bool = True) -> None:
+    """Raise ``ValueError`` with a clear message for inputs ``model`` cannot take (``values=False``: shapes, dtypes
+    and the rig only; the caller checks the values with :func:`frame_value_stats`)."""
+    cfg = model.cfg
+    if not isinstance(images, Tensor) or images.dim() != 6:
+        shape = tuple(images.shape) if isinstance(images, Tensor) else type(images).__name__
+        raise ValueError(f"images must be a tensor (B, T, V, C, H, W), got {shape}")
+    b, t, v, c, h, w = images.shape
+    if rig is None:
+        raise ValueError("a rig (RigBatch) is required: the refinement stage projects the proposal into every view")
+    if v != cfg.num_views:
+        raise ValueError(f"model {cfg.name!r} takes {cfg.num_views} views, got {v}")
+    if rig.headset_from_camera.shape[:2] != (b, v):
+        raise ValueError(f"rig describes {tuple(rig.headset_from_camera.shape[:2])} (batch, views); "
+                         f"images have ({b}, {v})")
+    if c != cfg.backbone.in_chans:
+        raise ValueError(f"model {cfg.name!r} takes {cfg.backbone.in_chans}-channel images, got {c}")
+    if (h, w) != tuple(cfg.image_size):
+        raise ValueError(f"model {cfg.name!r} takes images of (H, W) = {tuple(cfg.image_size)}, got {(h, w)}; "
+                         "resize the inputs (the data loaders update the calibration) or change config.image_size")
+    if t > cfg.max_frames:
+        raise ValueError(f"clip of {t} frames exceeds max_frames={cfg.max_frames}; split it or stream it")
+    if not images.is_floating_point():
+        raise ValueError(f"images must be floating point in [0, 1], got dtype {images.dtype} (8-bit images: "
+                         "images.float() / 255)")
+    values = values and not torch.jit.is_tracing()  # a traced graph would bake the checks' outcome in as constants
+    if values:
+        check_image_range(images)
+    if world_from_headset is not None:
+        if world_from_headset.shape != (b, t, 4, 4):
+            raise ValueError(f"world_from_headset must be (B, T, 4, 4) = {(b, t, 4, 4)}, "
+                             f"got {tuple(world_from_headset.shape)}")
+        if values:
+            check_rigid(world_from_headset, POSE_NAME, atol=POSE_ATOL)
+    elif model.query.needs_headset_pose:
+        raise ValueError(f"model {cfg.name!r} builds its query from the headset pose: pass world_from_headset")
+    if frame_valid is not None and frame_valid.shape != (b, t):
+        raise ValueError(f"frame_valid must be (B, T) = {(b, t)}, got {tuple(frame_valid.shape)}")
