@@ -74,6 +74,12 @@ def test_tracked_joints_equal_the_batch_forward(model, recording, tmp_path, caps
         assert gif.n_frames == 3
 
 
+def test_compiled_tracking_equals_the_batch_forward(model, recording):
+    rec = open_recording(recording, recording.parent / "rig.json", recording / "poses.json")
+    result = track(model, rec, progress=False, compile="eager")  # dynamo's graph capture; inductor: test_compiled_stream
+    np.testing.assert_allclose(result.joints_headset, _batch_forward(model, rec).numpy(), atol=1e-5)
+
+
 def test_the_egobody3m_layout_takes_its_poses_from_the_frame_files(model, tmp_path, recording):
     seq = _synth(tmp_path / "eb", "egobody3m")
     rec = open_recording(seq, tmp_path / "eb" / "rig.json", layout="egobody3m")

@@ -45,6 +45,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rerun", type=Path, default=None,
                         help="also write a Rerun recording (.rrd): views, 3D body, headset, uncertainty per frame "
                              "(needs rerun-sdk: pip install 'epfv2_zoo[viz]')")
+    parser.add_argument("--compile", action="store_true",
+                        help="run each frame as one torch.compile graph (inductor; needs a C++ compiler): the first "
+                             "frame compiles for about a minute on a CPU, later ones are faster (see "
+                             "docs/results/decoder_step.md); for long recordings")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -75,7 +79,8 @@ def run(args: argparse.Namespace) -> int:
     if model.default_rig is not None and recording.rig.name != model.default_rig.name:
         print(f"[track] note: the model was trained on rig {model.default_rig.name!r}, this recording is "
               f"{recording.rig.name!r}; expect a domain gap until it is fine-tuned on this headset")
-    output = track(model, recording, model_name=args.model, resize_mode=args.resize_mode, progress=not args.quiet)
+    output = track(model, recording, model_name=args.model, resize_mode=args.resize_mode, progress=not args.quiet,
+                   compile=args.compile)
     written = [output.save(out)]
     if args.json is not None:
         written.append(output.save(args.json))

@@ -46,11 +46,12 @@ def _array(x: Tensor | None) -> np.ndarray | None:
 
 @torch.no_grad()
 def track(model, recording: Recording, *, model_name: str = "", resize_mode: FitMode = "resize",
-          progress: bool = True) -> TrackOutput:
-    """Stream every frame of ``recording`` through ``model`` (module docstring)."""
+          progress: bool = True, compile: bool | str = False) -> TrackOutput:
+    """Stream every frame of ``recording`` through ``model`` (module docstring); ``compile``: as in
+    ``model.stream(rig, compile=...)`` (the first frame compiles the step, about a minute on a CPU)."""
     plans, rig = model_rig(model, recording, resize_mode)
     model.eval()
-    tracker = model.stream(rig)
+    tracker = model.stream(rig, compile=compile)
     t_total, j = recording.num_frames, model.skeleton.num_joints
     steps = range(t_total)
     if progress:
