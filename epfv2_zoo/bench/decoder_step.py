@@ -63,6 +63,10 @@ class StepProfile:
     profiled_ms: float  # profiler wall time per step (its overhead included)
     modules: list[ModuleTime] = field(default_factory=list)
     ops: list[OpTime] = field(default_factory=list)
+    compiled_ms: float | None = None  # median wall time of model.stream(compile=True)'s step, same features
+    compiled_ms_min: float | None = None
+    compile_s: float | None = None  # its first call: tracing and code generation
+    compiled_max_diff: float | None = None  # max |joints_headset| difference to the eager step (m)
 
     @property
     def flop_cost_ms(self) -> float:
@@ -160,6 +164,33 @@ def steady_state_step(name: str, views: int = 4, height: int = 256, width: int =
     return model, step
 
 
+def compiled_steady_state_step(model, views: int = 4, height: int = 256, width: int = 320):
+    """``(step, compile_s)``: ``step()`` is one ``model.stream(rig, compile=True)`` step on the frame of
+    :func:`steady_state_step` with its backbone features given (so only the decoder and heads are compiled and
+    timed, the frame's value checks included), the cache filled with the same ``window - 1`` frames first."""
+    import torch
+
+    from epfv2_zoo.bench.latency import frame_inputs
+
+    _, clip, images, pose = frame_inputs(model, views, height, width)
+    needs_pose = model.query.needs_headset_pose
+    tracker = model.stream(clip.rig, compile=True)
+    with torch.no_grad():
+        encoded = [model.encode(clip.frame(t)[0][:, None]) for t in range(model.cfg.decoder.window)]
+    compile_s = 0.0
+    for t in range(model.cfg.decoder.window - 1):
+        t0 = time.perf_counter()
+        tracker.step(clip.frame(t)[0], clip.frame(t)[1] if needs_pose else None, features=encoded[t])
+        compile_s = compile_s or time.perf_counter() - t0  # the first call compiles
+    state = tracker.state
+
+    def step():
+        tracker.state = state  # the same full cache on every call, as the eager step of steady_state_step
+        return tracker.step(images, pose, features=encoded[-1])
+
+    return step, compile_s
+
+
 def module_breakdown(model, step: Callable[[], object], profiled: int = 50,
                      top_ops: int = 25) -> tuple[list[ModuleTime], list[OpTime], float, float]:
     """``(modules, ops, aten ops per step, profiler wall ms per step)`` of ``profiled`` calls of ``step`` (a KV step
@@ -198,32 +229,55 @@ def step_flops(model, step: Callable[[], object]) -> int:
 
 
 def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int = 200, profiled: int = 50,
-                 top_ops: int = 25, baseline: str | None = None) -> list[StepProfile]:
+                 top_ops: int = 25, baseline: str | None = None, compiled: bool = True) -> list[StepProfile]:
     """Wall time, FLOPs and the profiler's per-module and per-op tables of ``name``'s KV step; with ``baseline`` (a
-    package name) the same for that package's code, the two steps timed round-robin. Returns ``[this, baseline]``."""
+    package name) the same for that package's code; with ``compiled`` the wall time of the compiled tracker's step
+    (:func:`compiled_steady_state_step`). All steps are timed round-robin. Returns ``[this, baseline]``."""
     import torch
 
     built = {"epfv2_zoo": steady_state_step(name)}
     if baseline:
         built[baseline] = steady_state_step(name, package=baseline)
+    timed = {key: step for key, (_, step) in built.items()}
+    compile_s = diff = None
+    if compiled:
+        model, eager_step = built["epfv2_zoo"]
+        timed["compiled"], compile_s = compiled_steady_state_step(model)
+        with torch.no_grad():
+            want = eager_step()[0].joints_headset[:, 0]
+            diff = (timed["compiled"]().joints_headset - want).abs().max().item()
     profiles = []
-    with torch.inference_mode():
-        for _ in range(warmup):
-            for _, step in built.values():
+    # The eager steps run under inference_mode, the compiled tracker under the no_grad it compiled in (the grad mode
+    # is one of its graph's guards).
+    times: dict[str, list[float]] = {k: [] for k in timed}
+    for _ in range(warmup):
+        for key, step in timed.items():
+            with _grad_mode(key):
                 step()
-        times: dict[str, list[float]] = {k: [] for k in built}
-        for _ in range(repeats):
-            for key, (_, step) in built.items():
+    for _ in range(repeats):
+        for key, step in timed.items():
+            with _grad_mode(key):
                 t0 = time.perf_counter()
                 step()
                 times[key].append((time.perf_counter() - t0) * 1e3)
+    with torch.inference_mode():
         for key, (model, step) in built.items():
             modules, ops, ops_per_step, profiled_ms = module_breakdown(model, step, profiled, top_ops)
             label = name if key == "epfv2_zoo" else f"{name} ({key})"
             profiles.append(StepProfile(model=label, step_ms=statistics.median(times[key]), step_ms_min=min(times[key]),
                                         flops=step_flops(model, step), peak_gflops=peak_gflops,
                                         ops_per_step=ops_per_step, profiled_ms=profiled_ms, modules=modules, ops=ops))
+    if compiled:
+        profiles[0].compiled_ms = statistics.median(times["compiled"])
+        profiles[0].compiled_ms_min = min(times["compiled"])
+        profiles[0].compile_s, profiles[0].compiled_max_diff = compile_s, diff
     return profiles
+
+
+def _grad_mode(key: str):
+    import torch
+
+    return torch.no_grad() if key == "compiled" else torch.inference_mode()
 
 
 @dataclass
@@ -238,7 +292,8 @@ class DecoderStepReport:
 
 
 def run_profile(models: tuple[str, ...] = DEFAULT_MODELS, threads: int = 1, repeats: int = 200, profiled: int = 50,
-                baseline: str | None = None, log: Callable[[str], None] = print) -> DecoderStepReport:
+                baseline: str | None = None, log: Callable[[str], None] = print,
+                compiled: bool = True) -> DecoderStepReport:
     """Profile every model's KV step on ``threads`` torch threads (restored afterwards); see :func:`profile_step`."""
     import torch
 
@@ -252,7 +307,8 @@ def run_profile(models: tuple[str, ...] = DEFAULT_MODELS, threads: int = 1, repe
         log(f"float32 GEMM peak (2048^2 torch.mm, {threads} thread(s)): {peak:.1f} GFLOP/s")
         report = DecoderStepReport(cpu=describe(), threads=threads, gemm_peak_gflops=peak)
         for name in models:
-            report.profiles += profile_step(name, peak, repeats=repeats, profiled=profiled, baseline=baseline)
+            report.profiles += profile_step(name, peak, repeats=repeats, profiled=profiled, baseline=baseline,
+                                            compiled=compiled)
     finally:
         torch.set_num_threads(before)
     return report
@@ -265,6 +321,11 @@ def format_report(report: DecoderStepReport) -> str:
         lines += [f"{p.model}: decoder + heads KV step {p.step_ms:.2f} ms median (min {p.step_ms_min:.2f}), "
                   f"{p.flops / 1e6:.1f} MFLOPs = {p.flop_cost_ms:.3f} ms at the GEMM peak: "
                   f"{p.ratio_to_flop_cost:.1f}x its FLOP cost; {p.ops_per_step:.0f} aten ops per step",
+                  *([] if p.compiled_ms is None else [
+                      f"  compiled (model.stream(rig, compile=True)): {p.compiled_ms:.2f} ms median (min "
+                      f"{p.compiled_ms_min:.2f}), {p.step_ms / p.compiled_ms:.2f}x faster than eager in this run, "
+                      f"{p.compiled_ms / p.flop_cost_ms:.1f}x its FLOP cost; first call {p.compile_s:.0f} s; "
+                      f"joints differ from eager by {p.compiled_max_diff:.1e} m"]),
                   f"  per module (profiler, inclusive; {p.profiled_ms:.2f} ms per profiled step):"]
         width = max(len(m.name) for m in p.modules)
         lines += [f"    {m.name:<{width}}  {m.ms:6.3f} ms  {100 * m.ms / p.profiled_ms:5.1f}%" for m in p.modules]
@@ -290,6 +351,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baseline", default=None, metavar="PACKAGE",
                         help="also profile an older copy of the zoo importable as PACKAGE (side by side, same run; "
                              "see docs/results/decoder_step.md for making one with git archive)")
+    parser.add_argument("--no-compile", action="store_true",
+                        help="skip the compiled tracker's row (its first call compiles for about a minute per model)")
     parser.add_argument("--out", default=None, help="also write the report as JSON")
 
 
@@ -302,7 +365,8 @@ def main(argv: list[str] | None = None) -> int:
 
         folder, args.baseline = args.baseline.rsplit("/", 1)
         sys.path.insert(0, folder)
-    report = run_profile(tuple(args.models), args.threads, args.repeats, args.profiled, args.baseline)
+    report = run_profile(tuple(args.models), args.threads, args.repeats, args.profiled, args.baseline,
+                         compiled=not args.no_compile)
     print(format_report(report))
     if args.out:
         from pathlib import Path

@@ -64,6 +64,7 @@ class LatencySettings:
     onnx: bool = True
     int8: bool = True  # the int8 onnxruntime row (needs onnx)
     breakdown: bool = True  # torch.profiler breakdown of the decoder KV step
+    compile: bool = True  # the compiled tracker's decoder step (model.stream(rig, compile=True); ~1 min per model)
     gemm_size: int = 2048
 
 
@@ -89,6 +90,8 @@ class ModelLatency:
     session_run_ms: float | None = None  # the same session's bare run on prepared feeds
     decoder_step_flops: int = 0  # FLOPs of one decoder + heads KV step
     decoder_breakdown: list = field(default_factory=list)  # [{"name", "ms", "share"}] from torch.profiler
+    decoder_step_compiled_ms: float | None = None  # the same step through model.stream(rig, compile=True)
+    compile_s: float | None = None  # that tracker's first call
 
 
 @dataclass
@@ -190,7 +193,7 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
     import torch
 
     # The decoder-step profiler is the bench layer's (this harness is a benchmark that lives in export for history).
-    from epfv2_zoo.bench.decoder_step import module_breakdown, step_flops
+    from epfv2_zoo.bench.decoder_step import compiled_steady_state_step, module_breakdown, step_flops
     from epfv2_zoo.export.check import ort_session
     from epfv2_zoo.export.onnx_export import export_onnx
     from epfv2_zoo.export.quantize import calibration_feeds, quantize_export, synthetic_calibration
@@ -215,6 +218,9 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
                 feeds = calibration_feeds(exported.path, synthetic_calibration(model))
                 int8 = quantize_export(exported.path, Path(tmp) / f"{name}-stream-int8.onnx", feeds)
                 sessions["onnx_int8"] = ort_session(int8.path, threads=threads, spinning=False)
+    compiled_step = compile_s = None
+    if s.compile:  # outside inference mode: the tracker compiles under its no_grad
+        compiled_step, compile_s = compiled_steady_state_step(model, views, h, w)
     with torch.inference_mode():
         projector = ViewProjector(rig_batch)  # built once per rig, as model.stream()'s tracker does
         state = model.init_stream_state(1)
@@ -244,6 +250,12 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
 
         rows: dict[str, Callable[[], object]] = {"fp32": step, "bf16": step_bf16, "decoder_step": decoder_step,
                                                  "decoder_window": decoder_window}
+        if compiled_step is not None:
+            def decoder_step_compiled() -> None:
+                with torch.inference_mode(False):  # the grad mode it compiled in (one of its graph's guards)
+                    compiled_step()
+
+            rows["decoder_step_compiled"] = decoder_step_compiled
         flat = wrapper.flat_inputs(images, pose, rig_batch, None, wrapper.state_to_tensors(state))
         feeds = {n: x.numpy() for n, x in zip(wrapper.input_names, flat)}
         for key, session in sessions.items():
@@ -269,7 +281,8 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
                         decoder_window_ms=ms["decoder_window"], flops_per_frame=flops, achieved_gflops=achieved,
                         fraction_of_peak=achieved / peak_gflops, onnx_int8_ms=ms.get("onnx_int8"),
                         runtime_step_ms=ms.get("runtime_step"), session_run_ms=ms.get("session_run"),
-                        decoder_step_flops=decoder_flops, decoder_breakdown=breakdown)
+                        decoder_step_flops=decoder_flops, decoder_breakdown=breakdown,
+                        decoder_step_compiled_ms=ms.get("decoder_step_compiled"), compile_s=compile_s)
 
 
 def run_latency(s: LatencySettings, log: Callable[[str], None] = print) -> LatencyReport:
@@ -341,6 +354,9 @@ def format_report(report: LatencyReport) -> str:
         "its FLOPs": format_count(r.decoder_step_flops) if r.decoder_step_flops else "--",
         "/ FLOP cost at peak": (f"{r.decoder_step_ms / (r.decoder_step_flops / (peak * 1e9) * 1e3):.0f}x"
                                 if r.decoder_step_flops else "--"),
+        "KV step, compiled": "--" if r.decoder_step_compiled_ms is None else
+        f"{_ms(r.decoder_step_compiled_ms)} ({r.decoder_step_ms / r.decoder_step_compiled_ms:.1f}x faster; "
+        f"{r.decoder_step_compiled_ms / (r.decoder_step_flops / (peak * 1e9) * 1e3):.0f}x FLOP cost)",
         f"{r.window}-frame recompute": _ms(r.decoder_window_ms),
         "recompute / step": f"{r.decoder_window_ms / r.decoder_step_ms:.1f}x",
         "FLOPs/frame": format_count(r.flops_per_frame),
@@ -352,8 +368,11 @@ def format_report(report: LatencyReport) -> str:
         f"{r.onnx_cpu_ms / r.onnx_int8_ms:.2f}x faster",
         "CPU features": cpu,
     } for r in report.models]
-    lines += [f"Decoder and heads alone per frame; achieved GFLOP/s = FLOPs per frame (multiply-add = 2) / latency "
-              f"(% of this machine's float32 GEMM peak, {peak:.1f} GFLOP/s, measured in this run).",
+    compiled = ", ".join(f"{r.model} {r.compile_s:.0f} s" for r in report.models if r.compile_s)
+    lines += ["Decoder and heads alone per frame, eager and through model.stream(rig, compile=True) (inductor"
+              + (f"; its first call compiled for {compiled}" if compiled else "") + "); achieved GFLOP/s = FLOPs per "
+              f"frame (multiply-add = 2) / latency (% of this machine's float32 GEMM peak, {peak:.1f} GFLOP/s, "
+              "measured in this run).",
               "", format_table(rows2)]
     runtime = [{"model": r.model, "OnnxTracker.step": _ms(r.runtime_step_ms),
                 "InferenceSession.run": _ms(r.session_run_ms),
@@ -390,6 +409,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-onnx", action="store_true", help="skip the onnxruntime rows (fp32, int8, runtime)")
     parser.add_argument("--no-int8", action="store_true", help="skip the int8 onnxruntime row (calibration)")
     parser.add_argument("--no-breakdown", action="store_true", help="skip the decoder step's profiler breakdown")
+    parser.add_argument("--no-compile", action="store_true",
+                        help="skip the compiled decoder step (its first call compiles for about a minute per model)")
     parser.add_argument("--quick", action="store_true", help="smoke test: tiny model at its own size, few repeats")
     parser.add_argument("--out", default=None, help="also write the results as JSON to this file")
 
@@ -402,7 +423,8 @@ def settings_from_args(args: argparse.Namespace) -> LatencySettings:
         views=pick(args.views, 4, None), height=pick(args.height, 256, None), width=pick(args.width, 320, None),
         warmup=pick(args.warmup, 3, 1), repeats=pick(args.repeats, 10, 3), threads=args.threads,
         onnx=not args.no_onnx, int8=not getattr(args, "no_int8", False),
-        breakdown=not getattr(args, "no_breakdown", False), gemm_size=1024 if quick else 2048)
+        breakdown=not getattr(args, "no_breakdown", False), gemm_size=1024 if quick else 2048,
+        compile=not (quick or getattr(args, "no_compile", False)))
 
 
 def run(args: argparse.Namespace) -> int:
