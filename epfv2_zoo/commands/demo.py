@@ -19,7 +19,6 @@ optimiser steps, and it stays near the mean-pose baseline (the command says so b
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 from pathlib import Path
