@@ -66,7 +66,7 @@ class StepProfile:
     compiled_ms: float | None = None  # median wall time of model.stream(compile=True)'s step, same features
     compiled_ms_min: float | None = None
     compile_s: float | None = None  # its first call: tracing and code generation
-    compiled_max_diff: float | None = None  # max |joints_headset| difference to the eager step (m)
+    compiled_max_diff: float | None = None  # max difference to the eager step: joints, proposal (m), Cholesky
 
     @property
     def flop_cost_ms(self) -> float:
@@ -244,8 +244,10 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
         model, eager_step = built["epfv2_zoo"]
         timed["compiled"], compile_s = compiled_steady_state_step(model)
         with torch.no_grad():
-            want = eager_step()[0].joints_headset[:, 0]
-            diff = (timed["compiled"]().joints_headset - want).abs().max().item()
+            want, got = eager_step()[0].frame(0), timed["compiled"]()
+            # the proposal and the Cholesky factor too: a random-weight FK head can output its rest pose
+            diff = max((getattr(got, k) - getattr(want, k)).abs().max().item()
+                       for k in ("joints_headset", "proposal", "cholesky"))
     profiles = []
     # The eager steps run under inference_mode, the compiled tracker under the no_grad it compiled in (the grad mode
     # is one of its graph's guards).
@@ -324,8 +326,8 @@ def format_report(report: DecoderStepReport) -> str:
                   *([] if p.compiled_ms is None else [
                       f"  compiled (model.stream(rig, compile=True)): {p.compiled_ms:.2f} ms median (min "
                       f"{p.compiled_ms_min:.2f}), {p.step_ms / p.compiled_ms:.2f}x faster than eager in this run, "
-                      f"{p.compiled_ms / p.flop_cost_ms:.1f}x its FLOP cost; first call {p.compile_s:.0f} s; "
-                      f"joints differ from eager by {p.compiled_max_diff:.1e} m"]),
+                      f"{p.compiled_ms / p.flop_cost_ms:.1f}x its FLOP cost; first call {p.compile_s:.1f} s; "
+                      f"joints, proposal and Cholesky factor differ from eager by at most {p.compiled_max_diff:.1e}"]),
                   f"  per module (profiler, inclusive; {p.profiled_ms:.2f} ms per profiled step):"]
         width = max(len(m.name) for m in p.modules)
         lines += [f"    {m.name:<{width}}  {m.ms:6.3f} ms  {100 * m.ms / p.profiled_ms:5.1f}%" for m in p.modules]

@@ -368,7 +368,7 @@ def format_report(report: LatencyReport) -> str:
         f"{r.onnx_cpu_ms / r.onnx_int8_ms:.2f}x faster",
         "CPU features": cpu,
     } for r in report.models]
-    compiled = ", ".join(f"{r.model} {r.compile_s:.0f} s" for r in report.models if r.compile_s)
+    compiled = ", ".join(f"{r.model} {r.compile_s:.1f} s" for r in report.models if r.compile_s is not None)
     lines += ["Decoder and heads alone per frame, eager and through model.stream(rig, compile=True) (inductor"
               + (f"; its first call compiled for {compiled}" if compiled else "") + "); achieved GFLOP/s = FLOPs per "
               f"frame (multiply-add = 2) / latency (% of this machine's float32 GEMM peak, {peak:.1f} GFLOP/s, "
