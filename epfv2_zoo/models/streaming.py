@@ -74,7 +74,7 @@ class StreamingTracker:
     constants) is built. Each frame's own inputs (images, headset pose) are still checked on every step.
 
     ``compile``: False runs the step eagerly. True compiles it with inductor (on a CPU: frozen weights and the C++
-    wrapper, i.e. it needs a C++ compiler); a string names another ``torch.compile`` backend (``"aot_eager"``
+    wrapper, i.e. it needs a C++ compiler); a string names another ``torch.compile`` backend (``"eager"``
     checks the graph capture without code generation). The first step compiles (tens of seconds on a CPU); the
     graph holds the weights of that moment, so a step after the weights changed raises (build a new tracker). The
     frame gets the same checks and errors as in the eager step: its shapes before the graph, its values (image range,
@@ -143,9 +143,11 @@ class StreamingTracker:
         seen = self.state.frames_seen
         # Once a call of this kind has compiled, dynamo's guards (about 0.3 ms a frame on a CPU, a tenth of the
         # step) are skipped: the tracker fixes what they check (shapes, dtypes and strides of every input, the rig,
-        # the weights); a new kind of call (features given or not, ...) still runs them.
-        kind = (features is None, world_from_headset is None, None if subject is None else subject.shape,
-                self.model.training, torch.is_inference_mode_enabled())
+        # the weights); a new kind of call (features given or not, of another shape, ...) still runs them, since a
+        # graph run on inputs of a shape it was not built for would read out of bounds.
+        kind = (world_from_headset is None, self.model.training, torch.is_inference_mode_enabled(),
+                *((None,) if subject is None else (subject.shape, subject.dtype)),
+                *((None,) if features is None else ((f.shape, f.dtype) for f in features)))
         stance = (torch.compiler.set_stance(skip_guard_eval_unsafe=True) if kind in self._compiled_kinds
                   else contextlib.nullcontext())
         try:
