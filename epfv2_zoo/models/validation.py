@@ -1,9 +1,10 @@
 """What a model checks about its inputs, with the errors a user mistake gets (shared by EPFv2 and the baselines).
 
 :func:`validate_inputs` checks shapes, dtypes and the rig (plain Python, no tensor work) and then the values: the
-images must be finite and in [0, 1], the headset pose finite and rigid. The value checks read every pixel and do a
-few dozen small tensor ops on the pose; a compiled tracker computes them inside its graph instead
-(:func:`frame_value_stats`) and raises the same errors from the returned numbers (:func:`check_frame_values`).
+images must be finite and in [0, 1], the headset pose finite and rigid. The values are summarised by one tensor
+(:func:`frame_value_stats`: a pass over the pixels and a few dozen small ops on the pose) and judged from its three
+numbers (:func:`check_frame_values`), so a compiled tracker computes the summary inside its graph and raises the same
+errors as the eager path.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import math
 
 import torch
 
-from epfv2_zoo.geometry.transforms import check_rigid, rigidity_error, rigidity_message
+from epfv2_zoo.geometry.transforms import rigidity_error, rigidity_message
 
 Tensor = torch.Tensor
 
@@ -30,13 +31,6 @@ def image_range_message(lo: float, hi: float) -> str | None:
                 else " Scale them to [0, 1]; the model normalises internally.")
         return f"images must be in [0, 1], got values in [{lo:.4g}, {hi:.4g}].{hint}"
     return None
-
-
-def check_image_range(images: Tensor) -> None:
-    """``ValueError`` unless every value of ``images`` is finite and in [0, 1] (the usual 0-255 mistake is named)."""
-    message = image_range_message(*(float(v) for v in torch.aminmax(images.detach())))
-    if message:
-        raise ValueError(message)
 
 
 def frame_value_stats(images: Tensor, world_from_headset: Tensor | None) -> Tensor:
@@ -85,16 +79,12 @@ def validate_inputs(model, images: Tensor, rig, world_from_headset: Tensor | Non
     if not images.is_floating_point():
         raise ValueError(f"images must be floating point in [0, 1], got dtype {images.dtype} (8-bit images: "
                          "images.float() / 255)")
-    values = values and not torch.jit.is_tracing()  # a traced graph would bake the checks' outcome in as constants
-    if values:
-        check_image_range(images)
-    if world_from_headset is not None:
-        if world_from_headset.shape != (b, t, 4, 4):
-            raise ValueError(f"world_from_headset must be (B, T, 4, 4) = {(b, t, 4, 4)}, "
-                             f"got {tuple(world_from_headset.shape)}")
-        if values:
-            check_rigid(world_from_headset, POSE_NAME, atol=POSE_ATOL)
-    elif model.query.needs_headset_pose:
+    if world_from_headset is not None and world_from_headset.shape != (b, t, 4, 4):
+        raise ValueError(f"world_from_headset must be (B, T, 4, 4) = {(b, t, 4, 4)}, "
+                         f"got {tuple(world_from_headset.shape)}")
+    if world_from_headset is None and model.query.needs_headset_pose:
         raise ValueError(f"model {cfg.name!r} builds its query from the headset pose: pass world_from_headset")
     if frame_valid is not None and frame_valid.shape != (b, t):
         raise ValueError(f"frame_valid must be (B, T) = {(b, t)}, got {tuple(frame_valid.shape)}")
+    if values and not torch.jit.is_tracing():  # a traced graph would bake the checks' outcome in as constants
+        check_frame_values(frame_value_stats(images, world_from_headset))
