@@ -92,8 +92,7 @@ def test_compiled_tracker_raises_the_eager_errors_and_keeps_its_state(clip_and_t
 def test_compiled_tracker_refuses_changed_weights(tiny_model_and_rig):
     model, rig = tiny_model_and_rig()
     h, w = model.cfg.image_size
-    tracker = model.stream(rig, compile="eager")
-    tracker.step(*synthetic_clip(rig, 1, 1, h, w).frame(0))
+    tracker = model.stream(rig, compile="eager")  # records the weights' versions when built
     with torch.no_grad():
         next(model.parameters()).add_(1.0)
     with pytest.raises(RuntimeError, match="weights changed"):
