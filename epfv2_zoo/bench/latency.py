@@ -192,7 +192,6 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
     """All per-frame figures of one registered model (see the module docstring)."""
     import torch
 
-    # The decoder-step profiler is the bench layer's (this harness is a benchmark that lives in export for history).
     from epfv2_zoo.bench.decoder_step import compiled_steady_state_step, module_breakdown, step_flops
     from epfv2_zoo.export.check import ort_session
     from epfv2_zoo.export.onnx_export import export_onnx
