@@ -99,6 +99,16 @@ def test_compiled_tracker_refuses_changed_weights(tiny_model_and_rig):
         tracker.step(*synthetic_clip(rig, 1, 1, h, w).frame(0))
 
 
+def test_compiled_tracker_of_an_identity_model_asks_for_the_subject():
+    from epfv2_zoo import create_model
+
+    model = create_model("epfv2-tiny", query__identity_dim=3).eval()
+    h, w = model.cfg.image_size
+    tracker = model.stream(compile="eager")  # its warm-up step feeds a blank subject
+    with pytest.raises(ValueError, match=r"identity metadata subject of shape \(1, 3\), got None"):
+        tracker.step(*synthetic_clip(model.default_rig, 1, 1, h, w).frame(0))  # before the graph: no dynamo error
+
+
 def test_compile_refuses_the_lstm_baseline():
     from epfv2_zoo import create_model
 

@@ -118,8 +118,14 @@ class PoseQuery(nn.Module):
         else:
             q = self.encoder(features.mean(dim=3).flatten(2))
         if self.identity is not None:
-            if subject is None or subject.shape != (b, self.cfg.identity_dim):
-                got = None if subject is None else tuple(subject.shape)
-                raise ValueError(f"this model takes identity metadata subject of shape ({b}, {self.cfg.identity_dim}), got {got}")
+            self.check_subject(subject, b)
             q = q + self.identity(subject.to(q.dtype))[:, None]
         return q
+
+    def check_subject(self, subject: Tensor | None, batch: int) -> None:
+        """``ValueError`` unless ``subject`` is the ``(batch, identity_dim)`` metadata this query takes (None when it
+        takes none; a compiled tracker checks it before its graph)."""
+        if self.identity is not None and (subject is None or subject.shape != (batch, self.cfg.identity_dim)):
+            got = None if subject is None else tuple(subject.shape)
+            raise ValueError(f"this model takes identity metadata subject of shape ({batch}, {self.cfg.identity_dim}), "
+                             f"got {got}")

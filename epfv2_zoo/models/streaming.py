@@ -116,9 +116,11 @@ class StreamingTracker:
         blank = torch.zeros(self.batch_size, model.cfg.num_views, model.cfg.backbone.in_chans, h, w,
                             device=param.device, dtype=param.dtype)
         pose = torch.eye(4, device=param.device, dtype=param.dtype).expand(self.batch_size, 4, 4)
+        identity_dim = getattr(getattr(model.query, "cfg", None), "identity_dim", 0)
+        subject = torch.zeros(self.batch_size, identity_dim, device=param.device) if identity_dim else None
         with torch.no_grad():
             model.forward_step(blank, rig, pose if model.query.needs_headset_pose else None,
-                               model.init_stream_state(self.batch_size, param.device, param.dtype),
+                               model.init_stream_state(self.batch_size, param.device, param.dtype), subject,
                                projector=projector, validate=False)
 
         def step(images, world_from_headset, state, subject, features):
@@ -140,6 +142,9 @@ class StreamingTracker:
         self.model.validate_inputs(images[:, None], self.rig,
                                    None if world_from_headset is None else world_from_headset[:, None], None,
                                    values=False)
+        check_subject = getattr(self.model.query, "check_subject", None)  # raised inside the graph, it would be
+        if check_subject is not None:  # dynamo's error, not the user's
+            check_subject(subject, images.shape[0])
         seen = self.state.frames_seen
         # Once a call of this kind has compiled, dynamo's guards (about 0.3 ms a frame on a CPU, a tenth of the
         # step) are skipped: the tracker fixes what they check (shapes, dtypes and strides of every input, the rig,
