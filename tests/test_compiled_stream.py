@@ -56,7 +56,9 @@ def test_compiled_tracker_takes_precomputed_features(clip_and_trackers):
         with torch.no_grad():
             features = model.encode(images[:, None])
         got = compiled.step(images, pose, features=features)
-    torch.testing.assert_close(got.joints_headset, want.joints_headset, atol=1e-5, rtol=0)
+    for name in ("joints_headset", "proposal", "cholesky"):
+        torch.testing.assert_close(getattr(got, name), getattr(want, name), atol=1e-5, rtol=0)
+    assert not torch.equal(got.proposal, _run(eager, clip, 2)[-1].proposal), "frames must differ for this to test"
 
 
 @pytest.mark.parametrize("mistake, message", [
