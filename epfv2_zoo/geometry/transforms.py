@@ -91,14 +91,21 @@ def rigidity_error(transform: Tensor) -> Tensor:
     return torch.maximum(torch.maximum(ortho, det), bottom.abs().amax(dim=-1))
 
 
+def max_rigidity_error(transform: Tensor) -> Tensor:
+    """0-d float64: the largest :func:`rigidity_error` of the ``(..., 4, 4)`` transforms, NaN when any entry (the
+    translation included, which the rigidity error does not read) is not finite, 0 for no transforms. No host sync,
+    so a compiled graph can compute it."""
+    t = transform.detach().double()
+    if t.numel() == 0:
+        return torch.zeros((), dtype=torch.float64, device=t.device)
+    return torch.where(torch.isfinite(t).all(), rigidity_error(t).amax(), math.nan)
+
+
 def check_rigid(transform: Tensor, name: str = "transform", atol: float = 1e-4) -> None:
     """Raise ``ValueError`` naming ``name`` unless every ``(..., 4, 4)`` transform is finite and rigid."""
     if transform.shape[-2:] != (4, 4):
         raise ValueError(f"{name} must end in (4, 4), got {tuple(transform.shape)}")
-    if not torch.isfinite(transform).all():
-        raise ValueError(f"{name} contains non-finite values")
-    err = rigidity_error(transform.double())
-    message = rigidity_message(name, err.max().item(), atol) if err.numel() else None
+    message = rigidity_message(name, max_rigidity_error(transform).item(), atol)
     if message:
         raise ValueError(message)
 

@@ -13,7 +13,7 @@ import math
 
 import torch
 
-from epfv2_zoo.geometry.transforms import rigidity_error, rigidity_message
+from epfv2_zoo.geometry.transforms import max_rigidity_error, rigidity_message
 
 Tensor = torch.Tensor
 
@@ -37,11 +37,8 @@ def frame_value_stats(images: Tensor, world_from_headset: Tensor | None) -> Tens
     """``(3,)`` float64: the images' min and max and the headset pose's largest deviation from a rigid motion (0
     without a pose); NaN or inf propagate. What :func:`validate_inputs` checks on values, as one tensor."""
     lo, hi = torch.aminmax(images.detach())
-    if world_from_headset is None:
-        err = torch.zeros((), dtype=torch.float64, device=images.device)
-    else:  # NaN when any entry is not finite: the translation is not part of the rigidity error
-        pose = world_from_headset.detach().double()
-        err = torch.where(torch.isfinite(pose).all(), rigidity_error(pose).amax(), math.nan)
+    err = (torch.zeros((), dtype=torch.float64, device=images.device) if world_from_headset is None
+           else max_rigidity_error(world_from_headset))
     return torch.stack((lo.double(), hi.double(), err))
 
 
