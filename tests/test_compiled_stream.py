@@ -62,6 +62,26 @@ def test_compiled_tracker_takes_precomputed_features(clip_and_trackers):
 
 
 @pytest.mark.parametrize("mistake, message", [
+    ("swapped", r"features must be model.encode\(images\[:, None\]\).*got shapes"),
+    ("no frame axis", "got shapes"),
+    ("one tensor", "got Tensor"),
+    ("float64", "features must be torch.float32"),
+])
+def test_both_trackers_refuse_misshapen_features_before_the_graph(clip_and_trackers, mistake, message):
+    model, clip, eager, compiled = clip_and_trackers
+    images, pose = clip.frame(0)
+    with torch.no_grad():
+        feats, pos = model.encode(images[:, None])
+    features = {"swapped": (pos, feats), "no frame axis": (feats[:, 0], pos), "one tensor": feats,
+                "float64": (feats.double(), pos.double())}[mistake]
+    for tracker in (eager, compiled):
+        tracker.reset()
+        with pytest.raises(ValueError, match=message):
+            tracker.step(images, pose, features=features)
+        assert tracker.frames_seen == 0
+
+
+@pytest.mark.parametrize("mistake, message", [
     ("0-255", "look like 0-255 pixel values"),
     ("nan", "images contain non-finite values"),
     ("pose", "world_from_headset is not a rigid transform"),

@@ -32,7 +32,7 @@ from epfv2_zoo.layers.mlp import MLP
 from epfv2_zoo.models.config import EPFv2Config
 from epfv2_zoo.models.heads import ProposalHead, RefineOutput, UncertaintyHead
 from epfv2_zoo.models.query import PoseQuery
-from epfv2_zoo.models.validation import validate_inputs
+from epfv2_zoo.models.validation import check_features, validate_inputs
 
 Tensor = torch.Tensor
 
@@ -220,9 +220,11 @@ class EPFv2(nn.Module):
         """
         x = images[:, None]
         w = None if world_from_headset is None else world_from_headset[:, None]
+        b = images.shape[0]
         if validate:
             self.validate_inputs(x, rig, w, None)
-        b = images.shape[0]
+            if features is not None:
+                check_features(self, features, b)
         feats, pos = self.encode(x) if features is None else features
         q = self.query(feats, w, subject, previous=state.previous_pose, has_previous=state.has_previous)[:, 0]
         f = feats[:, 0]

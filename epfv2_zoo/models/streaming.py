@@ -18,7 +18,7 @@ import torch
 
 from epfv2_zoo.geometry.rig import Rig, RigBatch
 from epfv2_zoo.geometry.rig_batch import ViewProjector
-from epfv2_zoo.models.validation import check_frame_values, frame_value_stats
+from epfv2_zoo.models.validation import check_features, check_frame_values, frame_value_stats
 
 Tensor = torch.Tensor
 
@@ -145,6 +145,8 @@ class StreamingTracker:
         check_subject = getattr(self.model.query, "check_subject", None)  # raised inside the graph, it would be
         if check_subject is not None:  # dynamo's error, not the user's
             check_subject(subject, images.shape[0])
+        if features is not None:  # a wrong layout would fail inside the graph with dynamo's error
+            check_features(self.model, features, images.shape[0])
         seen = self.state.frames_seen
         # Once a call of this kind has compiled, dynamo's guards (about 0.3 ms a frame on a CPU, a tenth of the
         # step) are skipped: the tracker fixes what they check (shapes, dtypes and strides of every input, the rig,

@@ -85,3 +85,23 @@ def validate_inputs(model, images: Tensor, rig, world_from_headset: Tensor | Non
         raise ValueError(f"frame_valid must be (B, T) = {(b, t)}, got {tuple(frame_valid.shape)}")
     if values and not torch.jit.is_tracing():  # a traced graph would bake the checks' outcome in as constants
         check_frame_values(frame_value_stats(images, world_from_headset))
+
+
+def check_features(model, features, batch_size: int) -> None:
+    """``ValueError`` unless ``features`` has the layout of ``model.encode(images[:, None])`` for one frame of
+    ``batch_size`` samples: ``(feats (B, 1, V, L, C), pos (L, C))`` in the model's dtype and on its device (any token
+    count L: it follows the image size and the backbone's stride)."""
+    param = next(model.parameters())
+    v, c = model.cfg.num_views, model.cfg.decoder.dim
+    expected = f"model.encode(images[:, None]): (feats ({batch_size}, 1, {v}, L, {c}), pos (L, {c}))"
+    if (not isinstance(features, (tuple, list)) or len(features) != 2
+            or not all(isinstance(f, Tensor) for f in features)):
+        raise ValueError(f"features must be {expected}, got {type(features).__name__}")
+    feats, pos = features
+    if (feats.dim() != 5 or tuple(feats.shape[:3]) != (batch_size, 1, v) or feats.shape[-1] != c
+            or tuple(pos.shape) != (feats.shape[3], c)):
+        raise ValueError(f"features must be {expected}, got shapes {tuple(feats.shape)} and {tuple(pos.shape)}")
+    for f in features:
+        if f.dtype != param.dtype or f.device != param.device:
+            raise ValueError(f"features must be {param.dtype} on {param.device} like the model's weights, "
+                             f"got {f.dtype} on {f.device}")
