@@ -16,9 +16,10 @@ import torch
 
 from epfv2_zoo.cli import main
 from epfv2_zoo.data.shards import (MANIFEST, EgoShardDataset, ShardManifest, ShardSource, decode_clip, encode_clip,
-                                   prepare_shards, read_manifest)
+                                   prepare_shards, read_manifest, shard_rig)
 from epfv2_zoo.data.synthetic import SyntheticConfig, SyntheticEgoDataset
 from epfv2_zoo.geometry.rig import Rig
+from epfv2_zoo.train.data import ShardDataModule
 
 REPO = Path(__file__).resolve().parents[1]
 LABELS = ("world_from_headset", "joints_world", "joints_headset", "joints_2d", "visibility", "joint_valid",
@@ -69,7 +70,9 @@ def test_manifest_records_source_rig_size_and_command(smoke_shards):
     assert manifest.source == source.describe() and manifest.source["kind"] == "synthetic"
     assert manifest.image_size == (64, 96) and manifest.image_format == "raw"
     assert manifest.command == ["test"] and manifest.versions["litdata"]
-    assert Rig.from_dict(manifest.rig) == source.build().rig == EgoShardDataset(out).rig
+    assert Rig.from_dict(manifest.rig) == source.build().rig == EgoShardDataset(out).rig == shard_rig(out)
+    assert ShardDataModule(val=out).default_rig == source.build().rig  # read from the manifest
+    assert shard_rig("s3://bucket/shards") is None  # a remote folder: no manifest to read
 
 
 def test_a_finished_folder_is_left_alone_and_other_sources_are_refused(smoke_shards, tmp_path):

@@ -23,7 +23,7 @@ from epfv2_zoo.data.batch import collate_batches
 from epfv2_zoo.data.ego4view import Ego4ViewConfig, Ego4ViewDataset
 from epfv2_zoo.data.egobody3m import EgoBody3MConfig, EgoBody3MDataset
 from epfv2_zoo.data.folder import FrameFolderConfig, FrameFolderDataset, UnlabeledView
-from epfv2_zoo.data.shards import EgoShardDataset
+from epfv2_zoo.data.shards import EgoShardDataset, shard_rig
 from epfv2_zoo.data.synthetic import SyntheticConfig, SyntheticEgoDataset
 from epfv2_zoo.geometry.rig import Rig
 
@@ -270,9 +270,10 @@ class ShardDataModule(L.LightningDataModule):
 
     @property
     def default_rig(self) -> Rig | None:
-        for stage, folder in self.folders.items():
+        """The rig of the first stage's shard folder, from its manifest (None for a remote folder)."""
+        for folder in self.folders.values():
             if folder is not None:
-                return self.dataset(stage).rig
+                return shard_rig(folder)
         return None
 
     def _loader(self, dataset: EgoShardDataset, batch_size: int):

@@ -35,6 +35,17 @@ def read_manifest(input_dir: str | Path) -> ShardManifest:
     return manifest
 
 
+def manifest_rig(manifest: ShardManifest | None) -> Rig | None:
+    """The rig at the training size a manifest records (None without a manifest, i.e. a remote folder, or for clips
+    whose rigs differ)."""
+    return None if manifest is None or not manifest.rig else Rig.from_dict(manifest.rig)
+
+
+def shard_rig(input_dir: str | Path) -> Rig | None:
+    """The rig of a shard folder, read from its manifest without opening the dataset (None for a remote folder)."""
+    return None if _is_remote(str(input_dir)) else manifest_rig(read_manifest(input_dir))
+
+
 def _without_labels(batch: EgoBatch) -> EgoBatch:
     return batch.without_labels()
 
@@ -62,4 +73,4 @@ class EgoShardDataset(StreamingDataset):
     @property
     def rig(self) -> Rig | None:
         """The rig at the training size (from the manifest; None for a remote folder or a manifest without one)."""
-        return None if self.manifest is None or not self.manifest.rig else Rig.from_dict(self.manifest.rig)
+        return manifest_rig(self.manifest)
