@@ -132,3 +132,5 @@ def test_cli_bench_latency_quick(tmp_path, capsys):
     assert row["onnx_int8_ms"] > 0 and row["runtime_step_ms"] > 0 and row["session_run_ms"] > 0
     assert row["decoder_step_flops"] > 0 and {"validation", "query"} <= {b["name"] for b in row["decoder_breakdown"]}
     assert "int8 (ours, QDQ)" in text and "OnnxTracker.step" in text and result["cpu_features"] in text
+    # the decoder step exported alone (features as inputs) gives the eager step's outputs, timed beside it
+    assert row["decoder_step_onnx_ms"] > 0 and row["decoder_step_onnx_diff"] < 1e-4 and "KV step, onnxruntime" in text

@@ -15,7 +15,9 @@ Figures, all from one process:
   cost at that peak says how far it is from compute-bound;
 * per module (inclusive ``record_function`` scopes around the parts' calls) and per op (self CPU time) from
   ``torch.profiler`` over ``profiled`` further calls; profiler times carry its own per-op overhead, so read them as
-  shares, and the wall time as the figure.
+  shares, and the wall time as the figure;
+* the same step compiled (``model.stream(rig, compile=True)``) and exported alone to ONNX, run by onnxruntime
+  (:mod:`epfv2_zoo.bench.decoder_onnx`), timed round-robin with the eager one.
 
 Entry points: ``python benchmarks/decoder_step.py`` and :func:`run_profile`.
 """
@@ -67,6 +69,9 @@ class StepProfile:
     compiled_ms_min: float | None = None
     compile_s: float | None = None  # its first call: tracing and code generation
     compiled_max_diff: float | None = None  # max difference to the eager step: joints, proposal (m), Cholesky
+    onnx_ms: float | None = None  # median wall time of the step exported alone, onnxruntime fp32 (bench.decoder_onnx)
+    onnx_ms_min: float | None = None
+    onnx_max_diff: float | None = None  # the same comparison with the eager step
 
     @property
     def flop_cost_ms(self) -> float:
@@ -122,6 +127,18 @@ def module_scopes(model) -> Iterator[list[str]]:
             delattr(obj, attr)
 
 
+def full_cache_state(model, clip, **step_kwargs):
+    """The stream state after the first ``window - 1`` frames of ``clip`` (the export rig's synthetic clip of
+    :func:`~epfv2_zoo.bench.latency.frame_inputs`): a full KV cache, the steady state of a running tracker.
+    ``step_kwargs`` go to every ``forward_step`` (a tracker's ``projector``). Call under no_grad or inference mode."""
+    needs_pose = model.query.needs_headset_pose
+    state = model.init_stream_state(1)
+    for t in range(model.cfg.decoder.window - 1):
+        images, pose = clip.frame(t)
+        _, state = model.forward_step(images, clip.rig, pose if needs_pose else None, state, **step_kwargs)
+    return state
+
+
 def steady_state_step(name: str, views: int = 4, height: int = 256, width: int = 320, package: str = "epfv2_zoo"):
     """``(model, step)``: ``step()`` runs one decoder + heads KV step of ``name`` with a full cache (backbone
     features precomputed) and the rig's projector built once, as ``model.stream()``'s tracker does. Call it under
@@ -146,15 +163,10 @@ def steady_state_step(name: str, views: int = 4, height: int = 256, width: int =
 
     torch.manual_seed(0)  # the same random weights for every package
     model, views, (h, w) = _build(name, LatencySettings(models=(name,), views=views, height=height, width=width))
-    window = model.cfg.decoder.window
-    needs_pose = model.query.needs_headset_pose
     _, clip, images, pose = frame_inputs(model, views, h, w)  # plain tensors and a RigBatch: any package reads them
     with torch.inference_mode():
         extra = {} if ViewProjector is None else {"projector": ViewProjector(clip.rig)}
-        state = model.init_stream_state(1)
-        for t in range(window - 1):
-            past_images, past_pose = clip.frame(t)
-            _, state = model.forward_step(past_images, clip.rig, past_pose if needs_pose else None, state, **extra)
+        state = full_cache_state(model, clip, **extra)
         features = model.encode(images[:, None])
 
     def step():
@@ -229,11 +241,16 @@ def step_flops(model, step: Callable[[], object]) -> int:
 
 
 def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int = 200, profiled: int = 50,
-                 top_ops: int = 25, baseline: str | None = None, compiled: bool = True) -> list[StepProfile]:
+                 top_ops: int = 25, baseline: str | None = None, compiled: bool = True,
+                 onnx: bool = True) -> list[StepProfile]:
     """Wall time, FLOPs and the profiler's per-module and per-op tables of ``name``'s KV step; with ``baseline`` (a
     package name) the same for that package's code; with ``compiled`` the wall time of the compiled tracker's step
-    (:func:`compiled_steady_state_step`). All steps are timed round-robin. Returns ``[this, baseline]``."""
+    (:func:`compiled_steady_state_step`); with ``onnx`` that of the step exported alone and run by onnxruntime
+    (:func:`~epfv2_zoo.bench.decoder_onnx.onnx_decoder_step`). All steps are timed round-robin. Returns
+    ``[this, baseline]``."""
     import torch
+
+    from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
 
     built = {"epfv2_zoo": steady_state_step(name)}
     if baseline:
@@ -248,6 +265,9 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
             # the proposal and the Cholesky factor too: a random-weight FK head can output its rest pose
             diff = max((getattr(got, k) - getattr(want, k)).abs().max().item()
                        for k in ("joints_headset", "proposal", "cholesky"))
+    onnx_diff = None
+    if onnx:
+        timed["onnx"], onnx_diff = onnx_decoder_step(built["epfv2_zoo"][0], threads=torch.get_num_threads())
     profiles = []
     # The eager steps run under inference_mode, the compiled tracker under the no_grad it compiled in (the grad mode
     # is one of its graph's guards).
@@ -273,6 +293,9 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
         profiles[0].compiled_ms = statistics.median(times["compiled"])
         profiles[0].compiled_ms_min = min(times["compiled"])
         profiles[0].compile_s, profiles[0].compiled_max_diff = compile_s, diff
+    if onnx:
+        profiles[0].onnx_ms, profiles[0].onnx_ms_min = statistics.median(times["onnx"]), min(times["onnx"])
+        profiles[0].onnx_max_diff = onnx_diff
     return profiles
 
 
@@ -295,7 +318,7 @@ class DecoderStepReport:
 
 def run_profile(models: tuple[str, ...] = DEFAULT_MODELS, threads: int = 1, repeats: int = 200, profiled: int = 50,
                 baseline: str | None = None, log: Callable[[str], None] = print,
-                compiled: bool = True) -> DecoderStepReport:
+                compiled: bool = True, onnx: bool = True) -> DecoderStepReport:
     """Profile every model's KV step on ``threads`` torch threads (restored afterwards); see :func:`profile_step`."""
     import torch
 
@@ -310,7 +333,7 @@ def run_profile(models: tuple[str, ...] = DEFAULT_MODELS, threads: int = 1, repe
         report = DecoderStepReport(cpu=describe(), threads=threads, gemm_peak_gflops=peak)
         for name in models:
             report.profiles += profile_step(name, peak, repeats=repeats, profiled=profiled, baseline=baseline,
-                                            compiled=compiled)
+                                            compiled=compiled, onnx=onnx)
     finally:
         torch.set_num_threads(before)
     return report
@@ -328,6 +351,11 @@ def format_report(report: DecoderStepReport) -> str:
                       f"{p.compiled_ms_min:.2f}), {p.step_ms / p.compiled_ms:.2f}x faster than eager in this run, "
                       f"{p.compiled_ms / p.flop_cost_ms:.1f}x its FLOP cost; first call {p.compile_s:.1f} s; "
                       f"joints, proposal and Cholesky factor differ from eager by at most {p.compiled_max_diff:.1e}"]),
+                  *([] if p.onnx_ms is None else [
+                      f"  onnxruntime (the step exported alone, fp32): {p.onnx_ms:.2f} ms median (min "
+                      f"{p.onnx_ms_min:.2f}), {p.step_ms / p.onnx_ms:.2f}x faster than eager in this run, "
+                      f"{p.onnx_ms / p.flop_cost_ms:.1f}x its FLOP cost; outputs differ from eager by at most "
+                      f"{p.onnx_max_diff:.1e}"]),
                   f"  per module (profiler, inclusive; {p.profiled_ms:.2f} ms per profiled step):"]
         width = max(len(m.name) for m in p.modules)
         lines += [f"    {m.name:<{width}}  {m.ms:6.3f} ms  {100 * m.ms / p.profiled_ms:5.1f}%" for m in p.modules]
@@ -355,6 +383,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "see docs/results/decoder_step.md for making one with git archive)")
     parser.add_argument("--no-compile", action="store_true",
                         help="skip the compiled tracker's row (its first call compiles for about a minute per model)")
+    parser.add_argument("--no-onnx", action="store_true", help="skip the onnxruntime row (the step exported alone)")
     parser.add_argument("--out", default=None, help="also write the report as JSON")
 
 
@@ -368,7 +397,7 @@ def main(argv: list[str] | None = None) -> int:
         folder, args.baseline = args.baseline.rsplit("/", 1)
         sys.path.insert(0, folder)
     report = run_profile(tuple(args.models), args.threads, args.repeats, args.profiled, args.baseline,
-                         compiled=not args.no_compile)
+                         compiled=not args.no_compile, onnx=not args.no_onnx)
     print(format_report(report))
     if args.out:
         from pathlib import Path

@@ -15,7 +15,8 @@ on this machine, median over ``repeats`` calls after ``warmup`` calls:
 * the decoder and heads alone per frame (the backbone's features precomputed), with the KV cache (one step) and
   recomputing the whole ``window``-frame clip for its last frame (what a cache-less model must do); the KV step's
   FLOPs, its FLOP cost at the GEMM peak, and its ``torch.profiler`` breakdown per module
-  (:mod:`epfv2_zoo.bench.decoder_step`);
+  (:mod:`epfv2_zoo.bench.decoder_step`); the same KV step through ``model.stream(rig, compile=True)`` and exported
+  alone to ONNX, run by onnxruntime (:mod:`epfv2_zoo.bench.decoder_onnx`);
 * this machine's float32 GEMM peak (``torch.mm`` of square matrices) and the model's achieved GFLOP/s
   (FLOPs per frame from :func:`~epfv2_zoo.models.efficiency.flops_per_call`, multiply-add = 2) as a fraction of it.
 
@@ -92,6 +93,8 @@ class ModelLatency:
     decoder_breakdown: list = field(default_factory=list)  # [{"name", "ms", "share"}] from torch.profiler
     decoder_step_compiled_ms: float | None = None  # the same step through model.stream(rig, compile=True)
     compile_s: float | None = None  # that tracker's first call
+    decoder_step_onnx_ms: float | None = None  # the same step exported alone, onnxruntime fp32 (bench.decoder_onnx)
+    decoder_step_onnx_diff: float | None = None  # its outputs' max difference to the eager step (m)
 
 
 @dataclass
@@ -192,7 +195,9 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
     """All per-frame figures of one registered model (see the module docstring)."""
     import torch
 
-    from epfv2_zoo.bench.decoder_step import compiled_steady_state_step, module_breakdown, step_flops
+    from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
+    from epfv2_zoo.bench.decoder_step import (compiled_steady_state_step, full_cache_state, module_breakdown,
+                                              step_flops)
     from epfv2_zoo.export.check import ort_session
     from epfv2_zoo.export.onnx_export import export_onnx
     from epfv2_zoo.export.quantize import calibration_feeds, quantize_export, synthetic_calibration
@@ -217,16 +222,15 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
                 feeds = calibration_feeds(exported.path, synthetic_calibration(model))
                 int8 = quantize_export(exported.path, Path(tmp) / f"{name}-stream-int8.onnx", feeds)
                 sessions["onnx_int8"] = ort_session(int8.path, threads=threads, spinning=False)
+    onnx_step = onnx_diff = None
+    if s.onnx:
+        onnx_step, onnx_diff = onnx_decoder_step(model, views, h, w, threads)
     compiled_step = compile_s = None
     if s.compile:  # outside inference mode: the tracker compiles under its no_grad
         compiled_step, compile_s = compiled_steady_state_step(model, views, h, w)
     with torch.inference_mode():
         projector = ViewProjector(rig_batch)  # built once per rig, as model.stream()'s tracker does
-        state = model.init_stream_state(1)
-        for t in range(window - 1):  # a full cache: the steady state of a running tracker
-            past_images, past_pose = clip.frame(t)
-            _, state = model.forward_step(past_images, rig_batch, past_pose if needs_pose else None, state,
-                                          projector=projector)
+        state = full_cache_state(model, clip, projector=projector)
 
         def step() -> None:
             model.forward_step(images, rig_batch, pose, state, projector=projector)
@@ -255,6 +259,8 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
                     compiled_step()
 
             rows["decoder_step_compiled"] = decoder_step_compiled
+        if onnx_step is not None:
+            rows["decoder_step_onnx"] = onnx_step
         flat = wrapper.flat_inputs(images, pose, rig_batch, None, wrapper.state_to_tensors(state))
         feeds = {n: x.numpy() for n, x in zip(wrapper.input_names, flat)}
         for key, session in sessions.items():
@@ -281,7 +287,8 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
                         fraction_of_peak=achieved / peak_gflops, onnx_int8_ms=ms.get("onnx_int8"),
                         runtime_step_ms=ms.get("runtime_step"), session_run_ms=ms.get("session_run"),
                         decoder_step_flops=decoder_flops, decoder_breakdown=breakdown,
-                        decoder_step_compiled_ms=ms.get("decoder_step_compiled"), compile_s=compile_s)
+                        decoder_step_compiled_ms=ms.get("decoder_step_compiled"), compile_s=compile_s,
+                        decoder_step_onnx_ms=ms.get("decoder_step_onnx"), decoder_step_onnx_diff=onnx_diff)
 
 
 def run_latency(s: LatencySettings, log: Callable[[str], None] = print) -> LatencyReport:
@@ -310,6 +317,14 @@ def run_latency(s: LatencySettings, log: Callable[[str], None] = print) -> Laten
 
 def _ms(x: float | None) -> str:
     return "--" if x is None else f"{x:.1f} ms"
+
+
+def _faster_step(r: ModelLatency, ms: float | None, peak: float) -> str:
+    """A faster KV step's cell: its time, its speed-up over the eager step and its ratio to the FLOP cost."""
+    if ms is None:
+        return "--"
+    return (f"{ms:.2f} ms ({r.decoder_step_ms / ms:.1f}x faster; "
+            f"{ms / (r.decoder_step_flops / (peak * 1e9) * 1e3):.0f}x FLOP cost)")
 
 
 def format_report(report: LatencyReport) -> str:
@@ -353,9 +368,8 @@ def format_report(report: LatencyReport) -> str:
         "its FLOPs": format_count(r.decoder_step_flops) if r.decoder_step_flops else "--",
         "/ FLOP cost at peak": (f"{r.decoder_step_ms / (r.decoder_step_flops / (peak * 1e9) * 1e3):.0f}x"
                                 if r.decoder_step_flops else "--"),
-        "KV step, compiled": "--" if r.decoder_step_compiled_ms is None else
-        f"{_ms(r.decoder_step_compiled_ms)} ({r.decoder_step_ms / r.decoder_step_compiled_ms:.1f}x faster; "
-        f"{r.decoder_step_compiled_ms / (r.decoder_step_flops / (peak * 1e9) * 1e3):.0f}x FLOP cost)",
+        "KV step, compiled": _faster_step(r, r.decoder_step_compiled_ms, peak),
+        "KV step, onnxruntime": _faster_step(r, r.decoder_step_onnx_ms, peak),
         f"{r.window}-frame recompute": _ms(r.decoder_window_ms),
         "recompute / step": f"{r.decoder_window_ms / r.decoder_step_ms:.1f}x",
         "FLOPs/frame": format_count(r.flops_per_frame),
@@ -368,8 +382,12 @@ def format_report(report: LatencyReport) -> str:
         "CPU features": cpu,
     } for r in report.models]
     compiled = ", ".join(f"{r.model} {r.compile_s:.1f} s" for r in report.models if r.compile_s is not None)
-    lines += ["Decoder and heads alone per frame, eager and through model.stream(rig, compile=True) (inductor"
-              + (f"; its first call compiled for {compiled}" if compiled else "") + "); achieved GFLOP/s = FLOPs per "
+    onnx = ", ".join(f"{r.model} {r.decoder_step_onnx_diff:.1e}" for r in report.models
+                     if r.decoder_step_onnx_diff is not None)
+    lines += ["Decoder and heads alone per frame, eager, through model.stream(rig, compile=True) (inductor"
+              + (f"; its first call compiled for {compiled}" if compiled else "") + ") and exported alone to ONNX "
+              "(onnxruntime fp32, features as inputs" + (f"; outputs within {onnx} m of eager" if onnx else "")
+              + "); achieved GFLOP/s = FLOPs per "
               f"frame (multiply-add = 2) / latency (% of this machine's float32 GEMM peak, {peak:.1f} GFLOP/s, "
               "measured in this run).",
               "", format_table(rows2)]
