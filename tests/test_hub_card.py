@@ -113,3 +113,16 @@ def test_repo_config_round_trip_is_strict():
         RepoConfig.from_dict({**d, "format": "epfv2_zoo/9"})
     with pytest.raises(RepoFormatError, match="unknown keys"):
         RepoConfig.from_dict({**d, "model": {**d["model"], "bogus": 1}})
+
+
+@pytest.mark.parametrize("name, family, stream, pose", [
+    ("epfv2-r18", "(EgoPoseFormer v2)", "with the temporal KV cache", "required"),
+    ("epfv1-r18", "(EgoPoseFormer v1, a Table 1 baseline)", "no temporal model", "optional"),
+    ("egobody3m-lstm-r18", "(the EgoBody3M LSTM model, a Table 1 baseline)", "carrying the LSTM state", "required"),
+])
+def test_card_describes_the_network_it_was_built_from(name, family, stream, pose):
+    text = C.render_card(_repo(name), get_record(name), num_parameters=1_000_000)
+    assert f"`{get_record(name).architecture}` {family}" in text and stream in text
+    assert f"in metres ({pose}" in text
+    # only EPFv2's uncertainty head outputs Cholesky factors; the baselines have none
+    assert ("Cholesky" in text) == name.startswith("epfv2")

@@ -25,6 +25,10 @@ TASK_TYPE = "keypoint-detection"
 TASK_NAME = "Egocentric 3D body pose estimation"
 BASE_TAGS = ("epfv2_zoo", "egocentric", "3d-human-pose", "body-tracking", "ar-vr", "pytorch", "safetensors")
 
+#: The card's name of each ``EPFv2Config.architecture``.
+ARCHITECTURE_NAMES = {"epfv2": "EgoPoseFormer v2", "epfv1": "EgoPoseFormer v1, a Table 1 baseline",
+                      "egobody3m_lstm": "the EgoBody3M LSTM model, a Table 1 baseline"}
+
 _DEFAULT_INTENDED_USE = ("Research on egocentric 3D body tracking from headset cameras (batch inference on clips or "
                          "frame-by-frame streaming).")
 _DEFAULT_LIMITATIONS = ("Only as good as its training data (see above); trained for one camera rig, so another headset "
@@ -90,8 +94,9 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
     """
     import jinja2
 
+    facts = _model_facts(repo)
     if num_parameters is None:
-        num_parameters = _count_parameters(repo)
+        num_parameters = facts["num_parameters"]
     cfg = repo.model
     lic = repo.license
     license_text = lic.id if lic.id != "other" else f"{lic.name} ({lic.link})"
@@ -100,6 +105,10 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
         "name": repo.name,
         "summary": record.summary if record else f"EgoPoseFormer v2 weights `{repo.name}` ({repo.architecture}).",
         "architecture": repo.architecture,
+        "family": ARCHITECTURE_NAMES[cfg.architecture],
+        "needs_pose": facts["needs_pose"],
+        "uncertainty": facts["uncertainty"],
+        "stream": facts["stream"],
         "backbone": cfg.backbone.name,
         "base_model": base_model_of(repo),
         "num_parameters": f"{num_parameters / 1e6:.2f} M" if num_parameters >= 1e5 else f"{num_parameters:,}",
@@ -108,7 +117,6 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
         "license_text": license_text,
         "license_note": _LICENSE_NOTES.get(lic.name or "", ""),
         "input": input_contract_of(cfg, repo.training.rig),
-        "query": cfg.query.kind,
         "skeleton": cfg.skeleton,
         "load_name": record.name if record else (f"hf-hub:{repo_id}" if repo_id else "path/to/this/folder"),
         "training_data": repo.training.data,
@@ -140,11 +148,25 @@ def _status_text(record: WeightRecord | None, status: str | None) -> str:
     return "trained locally; not published on the Hub"
 
 
-def _count_parameters(repo: RepoConfig) -> int:
+def _model_facts(repo: RepoConfig) -> dict[str, Any]:
+    """What the card says about the network, read from the model ``config.json`` builds (not from the config's
+    fields, which a baseline partly ignores): its parameter count, whether it needs the headset poses, whether it
+    outputs an uncertainty, and what its tracker carries from frame to frame."""
     from epfv2_zoo.hub.repo_config import inference_config
+    from epfv2_zoo.models.baselines.lstm import LSTMState
     from epfv2_zoo.models.build import build_epfv2
 
-    return sum(p.numel() for p in build_epfv2(inference_config(repo.model)).parameters())
+    model = build_epfv2(inference_config(repo.model))
+    state = model.init_stream_state(1)
+    if isinstance(state, LSTMState):
+        stream = "frame by frame, carrying the LSTM state"
+    elif any(c is not None for c in state.caches):
+        stream = "frame by frame with the temporal KV cache"
+    else:
+        stream = "frame by frame (no temporal model: each frame on its own)"
+    return {"num_parameters": sum(p.numel() for p in model.parameters()),
+            "needs_pose": model.query.needs_headset_pose, "uncertainty": model.uncertainty_head is not None,
+            "stream": stream}
 
 
 def check_card(text: str, repo: RepoConfig, record: WeightRecord | None = None) -> Any:
