@@ -24,6 +24,8 @@ from epfv2_zoo.hub.local_repo import file_sha256, folder_commit, repo_cache_fold
 from epfv2_zoo.hub.repo_config import RepoConfig
 
 NAME = "epfv2-small-synth"
+#: Every weight that ships inside the package: the zoo's default and the two Table 1 baselines at its size.
+BUNDLED = (NAME, "epfv1-small", "egobody3m-lstm-small")
 TOLERANCE = 0.05
 
 
@@ -41,17 +43,23 @@ def test_the_package_lists_loadable_weights_at_the_top_level():
     assert epfv2_zoo.list_models(pretrained=True) == epfv2_zoo.list_weights(loadable=True)
 
 
-def test_bundled_folder_matches_its_record_and_is_small():
-    record = get_record(NAME)
-    folder = bundled_folder(NAME)
-    assert record.status == "bundled" and folder == WEIGHTS_DIR / NAME
+def test_every_bundled_record_has_its_folder():
+    assert {name for name in epfv2_zoo.list_weights() if get_record(name).status == "bundled"} == set(BUNDLED)
+    assert {p.name for p in WEIGHTS_DIR.iterdir() if p.is_dir()} == set(BUNDLED)
+
+
+@pytest.mark.parametrize("name", BUNDLED)
+def test_bundled_folder_matches_its_record_and_is_small(name):
+    record = get_record(name)
+    folder = bundled_folder(name)
+    assert record.status == "bundled" and folder == WEIGHTS_DIR / name
     assert folder_commit(folder) == record.revision
     assert {f: file_sha256(folder / f) for f in record.files} == record.files
     assert sum(p.stat().st_size for p in folder.iterdir()) < 3 * 2**20  # a few MB at most
     repo = RepoConfig.load(folder / "config.json")
-    assert repo.architecture == record.architecture == "epfv2-small"
+    assert repo.architecture == record.architecture
     assert repo.metrics.values == record.metrics and repo.metrics.command == record.metrics_command
-    assert repo.training.recipe == "synthetic_small" and (folder / "config.yaml").is_file()
+    assert repo.training.recipe in record.metrics_dataset and (folder / "config.yaml").is_file()
     card = (folder / "README.md").read_text()
     for key, value in repo.metrics.values.items():
         assert f"| {key} |" in card and f"{value:.2f}" in card
@@ -90,8 +98,9 @@ def test_a_package_folder_that_disagrees_with_its_record_is_refused(empty_cache,
         install_bundled(get_record(NAME))
 
 
-def test_the_card_numbers_are_measured_again_from_the_bundled_weights(empty_cache):
-    model = load(NAME)
+@pytest.mark.parametrize("name", BUNDLED)
+def test_the_card_numbers_are_measured_again_from_the_bundled_weights(empty_cache, name):
+    model = load(name)
     repo = model.hub_info.config
     data_cfg, batch_size = synthetic_config_of_recipe(repo.training.recipe)
     measured = evaluate_synthetic(model, data_cfg, recipe=repo.training.recipe, batch_size=batch_size, progress=False)
@@ -101,9 +110,11 @@ def test_the_card_numbers_are_measured_again_from_the_bundled_weights(empty_cach
     for row, values in repo.metrics.baselines.items():
         for key, value in values.items():
             assert measured.baselines[row][key] == pytest.approx(value, abs=TOLERANCE), (row, key)
-    # what the card says the model does: clearly better than the mean pose, and better with its images than blank
-    assert measured.values["mpjpe"] < 0.6 * measured.baselines["mean training pose"]["mpjpe"]
+    # what the card says the model does: better than the mean pose, and better with its images than blank
+    assert measured.values["mpjpe"] < measured.baselines["mean training pose"]["mpjpe"]
     assert measured.values["mpjpe"] < measured.baselines["blank images"]["mpjpe"]
+    if name == NAME:  # the zoo's default, clearly
+        assert measured.values["mpjpe"] < 0.6 * measured.baselines["mean training pose"]["mpjpe"]
 
 
 def test_evaluate_command_writes_the_publishable_metrics_file(empty_cache, tmp_path, capsys):

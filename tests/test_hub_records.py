@@ -10,9 +10,9 @@ from epfv2_zoo.models.backbones import get_backbone_spec
 from epfv2_zoo.models.registry import get_config, list_models
 
 #: Records of weights that do not exist yet (not trained anywhere), and the weights that ship inside the package.
-PUBLISHED_NAMES = ["epfv2-dinov3-b", "epfv2-mnv4s", "epfv2-mnv4s-als", "epfv2-r18", "epfv2-r18-als", "epfv2-r18-sf",
-                   "epfv2-r50", "epfv1-r18", "epfv1-small", "egobody3m-lstm-r18", "egobody3m-lstm-small"]
-BUNDLED_NAMES = ["epfv2-small-synth"]
+UNTRAINED_NAMES = ["epfv2-dinov3-b", "epfv2-mnv4s", "epfv2-mnv4s-als", "epfv2-r18", "epfv2-r18-als", "epfv2-r18-sf",
+                   "epfv2-r50", "epfv1-r18", "egobody3m-lstm-r18"]
+BUNDLED_NAMES = ["egobody3m-lstm-small", "epfv1-small", "epfv2-small-synth"]
 DINOV3_DERIVED = {"epfv2-dinov3-b", "epfv2-r18-als", "epfv2-mnv4s-als"}
 
 
@@ -26,11 +26,11 @@ def _facts(**changes):
 
 def test_every_published_name_has_a_record(monkeypatch):
     monkeypatch.delenv(R.RECORDS_ENV, raising=False)
-    assert R.list_weights() == sorted(PUBLISHED_NAMES + BUNDLED_NAMES)
+    assert R.list_weights() == sorted(UNTRAINED_NAMES + BUNDLED_NAMES)
     assert R.list_weights(loadable=True) == BUNDLED_NAMES
 
 
-@pytest.mark.parametrize("name", PUBLISHED_NAMES + BUNDLED_NAMES)
+@pytest.mark.parametrize("name", UNTRAINED_NAMES + BUNDLED_NAMES)
 def test_record_is_consistent_with_the_registry(name):
     rec = R.get_record(name)
     assert rec.architecture in list_models()
@@ -44,7 +44,7 @@ def test_record_is_consistent_with_the_registry(name):
         assert rec.teacher in R.list_weights() and rec.name.endswith("-als")
 
 
-@pytest.mark.parametrize("name", PUBLISHED_NAMES)
+@pytest.mark.parametrize("name", UNTRAINED_NAMES)
 def test_unpublished_records_say_so(name):
     rec = R.get_record(name)
     # nothing has been trained or pushed: no pinned revision, no hashes, no metrics (never invented)
@@ -54,7 +54,7 @@ def test_unpublished_records_say_so(name):
     assert "not real" in rec.training_data or "synthetic" in rec.training_data
 
 
-@pytest.mark.parametrize("name", PUBLISHED_NAMES)
+@pytest.mark.parametrize("name", UNTRAINED_NAMES + BUNDLED_NAMES)
 def test_licenses(name):
     rec = R.get_record(name)
     if name in DINOV3_DERIVED:

@@ -2,17 +2,22 @@
 # text (model_cards/template.md). Schema: the docstring of epfv2_zoo/hub/records.py.
 name: egobody3m-lstm-small
 architecture: egobody3m-lstm-small
-# No weights exist yet: nothing has been trained or pushed.
-status: not yet trained
+# The repo folder ships inside the package (epfv2_zoo/weights/egobody3m-lstm-small/): `epfv2_zoo.load` reads it
+# offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
+status: bundled
 repo_id: epfv2-zoo/egobody3m-lstm-small
-revision: null
+revision: a0593645cdc1efe918f66dffab6decfc7e3094dc
 files:
-  config.json: null
-  model.safetensors: null
-  rig.json: null
+  config.json: 4e4245deb208f0b6f18f4b16404f6c3a10ff4e96e234474d10bc55591e193ec4
+  model.safetensors: 3c93aa5af4cb2bd4c63e9aa28867515b9290f9d0dcc6b60d2e7b9eb82f62c1ca
+  rig.json: 346345a664d97a86cb5d8bb2d903fdc2a319e982df7b880d2b4949e10e519e26
 rig: synthetic_egobody3m
 training_data: 'The built-in synthetic egocentric rig (epfv2_zoo.data.synthetic: procedurally animated capsule bodies
-  rendered through the simulated EgoBody3M-like 4-camera monochrome fisheye headset) - not real data.'
+  rendered through the simulated EgoBody3M-like 4-camera monochrome Double Sphere headset, 64x96 px per view) - not
+  real data. Two stages, as epfv2-small-synth: the test_resnet image encoder was first trained from random
+  initialisation on 2D joint heatmaps of the synthetic views (recipe synthetic_heatmap, 2000 steps), then frozen
+  while the LSTM model (per-view latents and the headset-pose token into a 2-layer LSTM, keypoint output)
+  trained on 96 synthetic sequences (recipe synthetic_lstm_small, 1500 steps, 1 CPU core).'
 datasets: []
 teacher: null
 license: apache-2.0
@@ -24,11 +29,21 @@ intended_use: 'Comparing egocentric 3D body tracking architectures (the EPFv2 pa
   data, rig, objective and metrics as EPFv2.'
 limitations: 'A baseline for comparison, not a model to deploy. Trained on the synthetic rig only, it has never seen a
   real person or a real headset image. Trained for one camera rig: another headset needs its own rig file and
-  fine-tuning. Accuracy is not validated for safety-critical use.'
-# Empty until trained and measured: the card then says "not yet measured".
-metrics: {}
-metrics_dataset: null
-metrics_command: null
+  fine-tuning. Its accuracy is that of a 9-minute CPU run (both stages), far from the paper''s EgoBody3M numbers. Not for
+  safety-critical use.'
+metrics:                         # measured by metrics_command; equal to config.json's (a test checks it)
+  mpjpe: 11.308517263379416
+  mpjve: 1.594649476081706
+  pa_mpjpe: 6.842297632337694
+  mpjpe_wrists: 19.14083666851642
+  mpjpe_shoulders: 3.606536793191098
+  mpjpe_legs: 9.520722142771534
+  mpjpe_feet: 20.32165822837177
+metrics_dataset: "the synthetic rig's test split (8 held-out subjects and motions, 32 clips of 8 frames at 64x96, data seed 0, recipe synthetic_lstm_small), headset frame"
+metrics_command: "epfv2 evaluate runs/synthetic_lstm_small/checkpoints/last.ckpt"
 reproduce:
   - epfv2 fit --config synthetic_heatmap     # stage 1: heatmap pre-training of the encoder
   - epfv2 fit --config synthetic_lstm_small  # stage 2: the LSTM model on the frozen encoder
+  - epfv2 evaluate runs/synthetic_lstm_small/checkpoints/last.ckpt --out runs/synthetic_lstm_small/metrics.json
+  - epfv2 publish runs/synthetic_lstm_small/checkpoints/last.ckpt --name egobody3m-lstm-small --repo-id epfv2-zoo/egobody3m-lstm-small --metrics-file runs/synthetic_lstm_small/metrics.json --out epfv2_zoo/weights/egobody3m-lstm-small --bundle
+  - epfv2 evaluate egobody3m-lstm-small          # the bundled weights, the same numbers
