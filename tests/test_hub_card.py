@@ -126,3 +126,7 @@ def test_card_describes_the_network_it_was_built_from(name, family, stream, pose
     assert f"in metres ({pose}" in text
     # only EPFv2's uncertainty head outputs Cholesky factors; the baselines have none
     assert ("Cholesky" in text) == name.startswith("epfv2")
+    # a baseline cites its own paper before EPFv2's
+    cites = [line.split("{")[1].rstrip(",") for line in text.splitlines() if line.startswith("@")]
+    assert cites == {"epfv2": ["li2026egoposeformerv2"], "epfv1": ["yang2024egoposeformer", "li2026egoposeformerv2"],
+                     "egobody3m": ["zhao2024egobody3m", "li2026egoposeformerv2"]}[name.split("-")[0]]

@@ -29,6 +29,24 @@ BASE_TAGS = ("epfv2_zoo", "egocentric", "3d-human-pose", "body-tracking", "ar-vr
 ARCHITECTURE_NAMES = {"epfv2": "EgoPoseFormer v2", "epfv1": "EgoPoseFormer v1, a Table 1 baseline",
                       "egobody3m_lstm": "the EgoBody3M LSTM model, a Table 1 baseline"}
 
+#: The papers of the Table 1 baselines, cited on their cards before the EPFv2 paper (the template's).
+ARCHITECTURE_CITATIONS = {
+    "epfv1": """@inproceedings{yang2024egoposeformer,
+  title     = {EgoPoseFormer: A Simple Baseline for Stereo Egocentric 3D Human Pose Estimation},
+  author    = {Yang, Chenhongyi and Tkach, Anastasia and Hampali, Shreyas and Zhang, Linguang and Crowley, Elliot J.
+               and Keskin, Cem},
+  booktitle = {European Conference on Computer Vision (ECCV)},
+  year      = {2024}
+}""",
+    "egobody3m_lstm": """@inproceedings{zhao2024egobody3m,
+  title     = {EgoBody3M: Egocentric Body Tracking on a VR Headset using a Diverse Dataset},
+  author    = {Zhao, Amy and Tang, Chengcheng and Wang, Lezi and Li, Yijing and Dave, Mihika and Tao, Lingling and
+               Twigg, Christopher D. and Wang, Robert Y.},
+  booktitle = {European Conference on Computer Vision (ECCV)},
+  year      = {2024}
+}""",
+}
+
 _DEFAULT_INTENDED_USE = ("Research on egocentric 3D body tracking from headset cameras (batch inference on clips or "
                          "frame-by-frame streaming).")
 _DEFAULT_LIMITATIONS = ("Only as good as its training data (see above); trained for one camera rig, so another headset "
@@ -106,6 +124,7 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
         "summary": record.summary if record else f"EgoPoseFormer v2 weights `{repo.name}` ({repo.architecture}).",
         "architecture": repo.architecture,
         "family": ARCHITECTURE_NAMES[cfg.architecture],
+        "architecture_citation": ARCHITECTURE_CITATIONS.get(cfg.architecture, ""),
         "needs_pose": facts["needs_pose"],
         "uncertainty": facts["uncertainty"],
         "stream": facts["stream"],

@@ -6,7 +6,7 @@ architecture: egobody3m-lstm-small
 # offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
 repo_id: epfv2-zoo/egobody3m-lstm-small
-revision: a0593645cdc1efe918f66dffab6decfc7e3094dc
+revision: 8bd08b1af85d09f941be135bc9aa969e548c3fa9
 files:
   config.json: 4e4245deb208f0b6f18f4b16404f6c3a10ff4e96e234474d10bc55591e193ec4
   model.safetensors: 3c93aa5af4cb2bd4c63e9aa28867515b9290f9d0dcc6b60d2e7b9eb82f62c1ca

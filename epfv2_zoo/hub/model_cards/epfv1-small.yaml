@@ -6,7 +6,7 @@ architecture: epfv1-small
 # offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
 repo_id: epfv2-zoo/epfv1-small
-revision: 206c63b698095a5acadde25a76112bf092484649
+revision: db00dfab01fcce40494d79bc2e20feb52096030f
 files:
   config.json: 5eaf22387c5bb36841fba168908130b3ad5c435d803c36c6c6746d7df751706f
   model.safetensors: 1fd1367793aa585ced17838bbe5d41199a1182b6bf193f4f4bf7d0422ff22d89
