@@ -131,6 +131,20 @@ def test_compiled_tracker_of_an_identity_model_asks_for_the_subject():
         tracker.step(*synthetic_clip(model.default_rig, 1, 1, h, w).frame(0))  # before the graph: no dynamo error
 
 
+def test_a_baseline_tracker_refuses_features():
+    from epfv2_zoo import create_model
+
+    model = create_model("epfv1-small").eval()
+    h, w = model.cfg.image_size
+    images, pose = synthetic_clip(model.default_rig, 1, 1, h, w).frame(0)
+    tracker = model.stream()
+    with torch.no_grad():
+        maps = model.encode_maps(images[:, None])  # what a user might have computed elsewhere
+    with pytest.raises(ValueError, match="takes no features="):
+        tracker.step(images, pose, features=(maps, maps))
+    assert tracker.frames_seen == 0
+
+
 def test_compile_refuses_the_lstm_baseline():
     from epfv2_zoo import create_model
 

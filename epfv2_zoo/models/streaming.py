@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import inspect
 
 import torch
 
@@ -193,6 +194,9 @@ class StreamingTracker:
             features: (EPFv2 models) this frame's ``model.encode(images[:, None])`` when the backbone ran
                 elsewhere; None runs it here.
         """
+        if features is not None and "features" not in inspect.signature(self.model.forward_step).parameters:
+            raise ValueError(f"model {self.model.cfg.name!r} runs its image encoder inside its step and takes no "
+                             "features=: pass the images only")
         if images.dim() == 4:
             images = images[None]
         if world_from_headset is not None and world_from_headset.dim() == 2:
