@@ -95,6 +95,8 @@ class StreamingTracker:
         with torch.no_grad():
             self.projector = ViewProjector(self.rig)
         self.batch_size = batch_size
+        #: EPFv2's step takes precomputed backbone features; a baseline's runs its own encoder.
+        self._takes_features = "features" in inspect.signature(model.forward_step).parameters
         self.compiled = None
         if compile:
             self.compiled = self._compile(compile)
@@ -194,7 +196,7 @@ class StreamingTracker:
             features: (EPFv2 models) this frame's ``model.encode(images[:, None])`` when the backbone ran
                 elsewhere; None runs it here.
         """
-        if features is not None and "features" not in inspect.signature(self.model.forward_step).parameters:
+        if features is not None and not self._takes_features:
             raise ValueError(f"model {self.model.cfg.name!r} runs its image encoder inside its step and takes no "
                              "features=: pass the images only")
         if images.dim() == 4:
