@@ -1,5 +1,6 @@
-"""ONNX export: clip and stream graphs agree with the eager model under onnxruntime, dynamic batch, mixed-model
-rigs, the export-friendly replacements, `epfv2 export` and `epfv2 bench latency --quick`."""
+"""ONNX export: clip and stream graphs (and the stream step split into encoder and decoder) agree with the eager
+model under onnxruntime, dynamic batch, mixed-model rigs, the export-friendly replacements, `epfv2 export` and
+`epfv2 bench latency --quick`."""
 
 from __future__ import annotations
 
@@ -105,6 +106,46 @@ def test_export_rejects_what_it_cannot_serve(tiny, tmp_path):
     batch.model_names = ("pinhole", "kannala_brandt")
     with pytest.raises(ValueError, match="one rig layout"):
         make_wrapper(tiny, batch, "clip")
+
+
+def test_split_export_is_the_stream_step_cut_at_the_features(tiny, tmp_path):
+    encoder = export_onnx(tiny, tmp_path / "encoder.onnx", "encoder")
+    decoder = export_onnx(tiny, tmp_path / "decoder.onnx", "decoder")
+    assert encoder.input_names == ["images"] and encoder.output_names == ["features"]
+    assert decoder.input_names[:2] == ["features", "world_from_headset"] and "images" not in decoder.input_names
+    assert decoder.state_pairs == export_onnx(tiny, tmp_path / "stream.onnx", "stream").state_pairs
+    feats, _ = tiny.encode(torch.zeros(1, 1, 2, 1, 64, 80))
+    assert encoder.feature_shape == decoder.feature_shape == tuple(feats.shape[2:])
+    # each half against the eager model: the encoder's features against model.encode, the decoder fed them against
+    # the whole eager step on the images, over more frames than the window
+    for exported in (encoder, decoder):
+        report = check_export(tiny, exported, batch_size=2, frames=tiny.cfg.decoder.window + 2)
+        assert report.passed, report.summary()
+    assert set(report.max_abs_diff) >= {"joints_headset", "next_cache_keys_0"}
+    metas = [{p.key: p.value for p in onnx.load(str(e.path)).metadata_props} for e in (encoder, decoder)]
+    assert [m["epfv2.mode"] for m in metas] == ["encoder", "decoder"]
+    assert metas[0]["epfv2.weights"] == metas[1]["epfv2.weights"]
+    assert json.loads(metas[0]["epfv2.features"]) == list(decoder.feature_shape)
+
+
+def test_split_export_refuses_what_it_cannot_split(tiny, tmp_path):
+    from epfv2_zoo.export.quantize import calibration_feeds
+
+    baseline = create_model("epfv1-small").eval()
+    for mode in ("encoder", "decoder"):
+        with pytest.raises(ValueError, match="runs its image encoder inside its step"):
+            export_onnx(baseline, tmp_path / "x.onnx", mode)
+    with pytest.raises(ValueError, match="decoder mode exports one frame"):
+        export_onnx(tiny, tmp_path / "x.onnx", "decoder", frames=4)
+    decoder = export_onnx(tiny, tmp_path / "decoder.onnx", "decoder")
+    with pytest.raises(ValueError, match="not quantised"):
+        calibration_feeds(decoder.path, [])
+    with pytest.raises(ValueError, match=r"images=None only with features= and validate=False"):
+        tiny.forward_step(None, None, None, tiny.init_stream_state(1))
+    # the CLI refuses before it exports
+    assert main(["export", "epfv2-tiny", "--out", str(tmp_path / "d.onnx"), "--mode", "decoder", "--random-weights",
+                 "--quantize", "int8"]) == 2
+    assert not (tmp_path / "d.onnx").exists()
 
 
 def test_cli_export_with_random_weights(tmp_path, capsys):

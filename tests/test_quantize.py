@@ -49,6 +49,22 @@ def test_the_int8_file_is_quantised_where_it_should_be(pair):
         quantize_export(fp32, fp32.with_name("x.onnx"), [{}], keep_float=["NoSuchOp"])
 
 
+def test_int8_encoder_beside_the_float_decoder_costs_at_most_0_3_cm(pair, tmp_path):
+    """A split deployment quantises the backbone only (the decoder half is refused: test_export.py)."""
+    model, fp32, _ = pair
+    encoder = export_onnx(model, tmp_path / "encoder.onnx", "encoder").path
+    decoder = export_onnx(model, tmp_path / "decoder.onnx", "decoder").path
+    int8 = quantize_export(encoder, tmp_path / "encoder_int8.onnx", calibration_feeds(encoder, synthetic_calibration(model)))
+    assert int8.kept_float == () and int8.calibration_feeds == 64  # the backbone has no MatMul to keep in float
+    graph = onnx.load(str(int8.path))
+    assert any(n.op_type == "DequantizeLinear" and "conv" in n.name.lower() for n in graph.graph.node)
+    cfg, _ = synthetic_config_of_recipe("synthetic_small")
+    cfg = dataclasses.replace(cfg, test_sequences=3)
+    ref, _ = streamed_metrics(fp32, cfg, model.skeleton)
+    q, _ = streamed_metrics(decoder, cfg, model.skeleton, encoder=int8.path)
+    assert abs(q["mpjpe"] - ref["mpjpe"]) <= 0.3, (q["mpjpe"], ref["mpjpe"])
+
+
 def test_export_cli_writes_the_int8_file(tmp_path):
     out = tmp_path / "small.onnx"
     assert main(["export", "epfv2-small-synth", "--out", str(out), "--mode", "stream", "--no-check",

@@ -1,5 +1,5 @@
-"""The torch-free runtime: ``OnnxTracker`` on a stream-mode export equals the torch tracker to 1e-4 over a sequence
-longer than the window, in a subprocess where importing torch is blocked."""
+"""The torch-free runtime: ``OnnxTracker`` on a stream-mode export, and on a split export (encoder and decoder), equals
+the torch tracker to 1e-4 over a sequence longer than the window, in a subprocess where importing torch is blocked."""
 
 from __future__ import annotations
 
@@ -22,6 +22,8 @@ def exported(tmp_path_factory):
     model = load("epfv2-small-synth")
     root = tmp_path_factory.mktemp("runtime")
     path = export_onnx(model, root / "small_stream.onnx", "stream").path
+    for mode in ("encoder", "decoder"):
+        export_onnx(model, root / f"small_{mode}.onnx", mode)
     frames = model.cfg.decoder.window + 4
     cfg = SyntheticConfig(image_size=tuple(model.cfg.image_size), clip_len=frames, stride=frames,
                           sequence_length=frames, test_sequences=1)
@@ -63,6 +65,69 @@ def test_onnx_tracker_equals_the_torch_tracker_without_torch(exported):
     assert result["heavy"] == [] and result["frames"] == 1
     assert max(result["worst"].values()) <= 1e-4, result["worst"]
     assert result["history_matters"] > 1e-4  # the KV cache is really kept between steps (reset clears it)
+
+
+def test_split_export_runs_without_torch_and_equals_the_torch_tracker(exported):
+    _, _, root = exported
+    script = textwrap.dedent(f"""
+        import json, sys
+        sys.modules["torch"] = None          # importing torch now raises ImportError
+        import numpy as np
+        from epfv2_zoo.runtime import OnnxEncoder, OnnxTracker
+
+        ref = np.load({str(root / "reference.npz")!r})
+        encoder = OnnxEncoder({str(root / "small_encoder.onnx")!r})
+        both = OnnxTracker({str(root / "small_decoder.onnx")!r}, encoder=encoder)  # images in
+        decoder = OnnxTracker({str(root / "small_decoder.onnx")!r})                # features in (an engine elsewhere)
+        worst = {{}}
+        for t in range(ref["images"].shape[0]):
+            outs = [both.step(ref["images"][t], ref["poses"][t]),
+                    decoder.step(features=encoder(ref["images"][t]), world_from_headset=ref["poses"][t])]
+            for k in ("joints_headset", "joints_world", "proposal", "cholesky"):
+                worst[k] = max([worst.get(k, 0.0)] + [float(np.abs(getattr(o, k) - ref[k][t]).max()) for o in outs])
+        heavy = sorted(m for m in ("torch", "timm", "lightning") if sys.modules.get(m) is not None)
+        print(json.dumps({{"worst": worst, "frames": [both.frames_seen, decoder.frames_seen], "heavy": heavy,
+                          "features": list(encoder.feature_shape)}}))
+    """)
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    result = json.loads(res.stdout.strip().splitlines()[-1])
+    frames = np.load(root / "reference.npz")["images"].shape[0]
+    assert result["heavy"] == [] and result["frames"] == [frames, frames]
+    assert max(result["worst"].values()) <= 1e-4, result["worst"]
+
+
+def test_split_runtime_refuses_what_does_not_fit(exported, tmp_path):
+    from epfv2_zoo.export.onnx_export import export_onnx
+    from epfv2_zoo.models.registry import create_model
+    from epfv2_zoo.runtime import OnnxEncoder, OnnxTracker
+
+    model, stream, root = exported
+    h, w = model.cfg.image_size
+    images, pose = np.full((4, 1, h, w), 0.5, np.float32), np.eye(4)
+    encoder = OnnxEncoder(root / "small_encoder.onnx")
+    features = encoder(images)
+    decoder = OnnxTracker(root / "small_decoder.onnx")
+    with pytest.raises(ValueError, match=r"pass step\(features=...\) from your encoder"):
+        decoder.step(images, pose)
+    with pytest.raises(ValueError, match=r"features must be \(B, V, L, C\)"):
+        decoder.step(features=features[:, :3], world_from_headset=pose)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        decoder.step(features=np.full_like(features, np.nan), world_from_headset=pose)
+    with pytest.raises(ValueError, match="not both"):
+        OnnxTracker(root / "small_decoder.onnx", encoder=encoder).step(images, pose, features=features)
+    with pytest.raises(ValueError, match="takes no features="):
+        OnnxTracker(stream).step(images, pose, features=features)
+    with pytest.raises(ValueError, match="in \\[0, 1\\]"):
+        encoder(images * 255)
+    with pytest.raises(ValueError, match="not an epfv2 encoder export"):
+        OnnxEncoder(stream)
+    assert decoder.frames_seen == 0  # no refused frame moved the state
+    # an encoder of other weights (same architecture, so the features fit) is refused by the fingerprint
+    other = export_onnx(create_model("epfv2-small").eval(), tmp_path / "other_encoder.onnx", "encoder",
+                        rig=model.default_rig).path
+    with pytest.raises(ValueError, match="exported from different weights"):
+        OnnxTracker(root / "small_decoder.onnx", encoder=other)
 
 
 def test_runtime_refuses_bad_input(exported, tmp_path):

@@ -104,7 +104,7 @@ def session_latency_ms(path: Path, threads: int = 1, warmup: int = 3, repeats: i
     from epfv2_zoo.runtime import OnnxTracker
 
     tracker = OnnxTracker(path, threads=threads)
-    images = np.random.default_rng(0).random((1, *tracker.image_shape), dtype=np.float32)
+    images = np.random.default_rng(0).random(tracker.image_shape, dtype=np.float32)
     feed = {"images": images, "world_from_headset": np.eye(4, dtype=np.float32)[None], **tracker.rig,
             **tracker.state}
     names = tracker.output_names
@@ -118,15 +118,17 @@ def session_latency_ms(path: Path, threads: int = 1, warmup: int = 3, repeats: i
     return 1000.0 * float(np.median(times))
 
 
-def streamed_metrics(path: Path, data_cfg: Any, skeleton: Any) -> tuple[dict[str, float], np.ndarray]:
-    """Benchmark metrics (cm) of an exported stream model over every test sequence, and its joints ``(N, J, 3)``."""
+def streamed_metrics(path: Path, data_cfg: Any, skeleton: Any,
+                     encoder: Path | None = None) -> tuple[dict[str, float], np.ndarray]:
+    """Benchmark metrics (cm) of an exported stream model over every test sequence, and its joints ``(N, J, 3)``.
+    ``encoder``: ``path`` is the decoder of a split export and this its encoder (``OnnxTracker``'s ``encoder=``)."""
     import torch
 
     from epfv2_zoo.data.synthetic import SyntheticEgoDataset
     from epfv2_zoo.metrics import PoseMetrics
     from epfv2_zoo.runtime import OnnxTracker
 
-    tracker = OnnxTracker(path)
+    tracker = OnnxTracker(path, encoder=encoder)
     metrics = PoseMetrics.from_skeleton(skeleton, units="cm", pa_mpjpe=True)
     test = SyntheticEgoDataset(data_cfg, "test")
     joints = []

@@ -1,4 +1,4 @@
-"""``epfv2 export NAME_OR_PATH --out model.onnx --mode clip|stream``: ONNX export plus an onnxruntime check.
+"""``epfv2 export NAME_OR_PATH --out model.onnx --mode clip|stream|encoder|decoder``: ONNX export plus a check.
 
 ``NAME_OR_PATH`` goes to :func:`epfv2_zoo.load` (a registered name with published weights, a Hub id or a local
 folder). ``--random-weights`` builds the registered architecture with random weights instead (for trying the
@@ -6,7 +6,9 @@ export or timing it); then ``--views / --height / --width`` may change the input
 they must match the model's config. The graph carries the camera models of the model's own rig (``model.default_rig``:
 the weights' ``rig.json``, or the preset's rig with ``--random-weights``); ``--rig FILE`` bakes in another rig's. After writing the file the command compares onnxruntime with the eager model (random inputs and
 a synthetic sequence; in stream mode a sequence longer than the temporal window with the state fed back) and
-prints the max abs differences; the exit status is 1 when they exceed ``--tolerance``.
+prints the max abs differences; the exit status is 1 when they exceed ``--tolerance``. ``--mode encoder`` and
+``--mode decoder`` write the two halves of the stream step (:mod:`epfv2_zoo.export.split`): run both with
+``OnnxTracker(DECODER, encoder=ENCODER)``, or the encoder elsewhere and ``step(features=...)``.
 """
 
 from __future__ import annotations
@@ -15,13 +17,16 @@ import argparse
 import sys
 from pathlib import Path
 
+from epfv2_zoo.export import MODES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("name_or_path", metavar="NAME_OR_PATH", help="registered name, Hub id or local model folder")
     parser.add_argument("--out", required=True, help="the .onnx file to write")
-    parser.add_argument("--mode", choices=("clip", "stream"), default="clip",
-                        help="clip: (B, T, V, C, H, W) clips; stream: one frame + explicit KV-cache state (default clip)")
+    parser.add_argument("--mode", choices=MODES, default="clip",
+                        help="clip: (B, T, V, C, H, W) clips; stream: one frame + explicit KV-cache state; encoder / "
+                             "decoder: the stream step split at the backbone's features, two files for a backbone "
+                             "that runs elsewhere (default clip)")
     parser.add_argument("--views", type=int, default=None, help="number of views V (default: the model's)")
     parser.add_argument("--height", type=int, default=None, help="image height H (default: the model's)")
     parser.add_argument("--width", type=int, default=None, help="image width W (default: the model's)")
@@ -39,7 +44,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="--quantize: calibrate on your recording (a frame folder as `epfv2 track` reads it, with "
                              "rig.json beside it or --rig, and poses.json inside) instead of synthetic frames")
     parser.add_argument("--keep-float", nargs="*", default=None,
-                        help="--quantize: op types or node names kept float32 (default: MatMul)")
+                        help="--quantize: op types or node names kept float32 (default: MatMul, where the graph has "
+                             "any)")
 
 
 def _overrides(args: argparse.Namespace) -> dict:
@@ -75,6 +81,10 @@ def run(args: argparse.Namespace) -> int:
     from epfv2_zoo.export.onnx_export import export_onnx
     from epfv2_zoo.geometry.rig import Rig
 
+    if args.quantize:
+        from epfv2_zoo.export.quantize import check_quantizable
+
+        check_quantizable(args.mode)  # before the export, not after it
     model = _load_model(args).float().eval()
     rig = Rig.load(args.rig) if args.rig else None
     exported = export_onnx(model, args.out, args.mode, views=args.views, height=args.height, width=args.width,
@@ -115,9 +125,9 @@ def _calibration_sequences(model, args: argparse.Namespace):
 
 
 def _quantize(model, exported, args: argparse.Namespace) -> Path:
-    from epfv2_zoo.export.quantize import DEFAULT_KEEP_FLOAT, calibration_feeds, quantize_export
+    from epfv2_zoo.export.quantize import calibration_feeds, quantize_export
 
     out = exported.path.with_name(exported.path.stem + "_int8.onnx")
     feeds = calibration_feeds(exported.path, _calibration_sequences(model, args))
-    keep = DEFAULT_KEEP_FLOAT if args.keep_float is None else tuple(args.keep_float)
+    keep = None if args.keep_float is None else tuple(args.keep_float)
     return quantize_export(exported.path, out, feeds, keep_float=keep).path

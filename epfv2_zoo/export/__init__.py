@@ -1,6 +1,7 @@
 """ONNX export of EPFv2 (clip and streaming modes) and onnxruntime checks (latency: :mod:`epfv2_zoo.bench.latency`).
 
-* :func:`export_onnx` writes a graph with flat tensor inputs (:mod:`epfv2_zoo.export.wrappers`), dynamic batch;
+* :func:`export_onnx` writes a graph with flat tensor inputs (:mod:`epfv2_zoo.export.wrappers`), dynamic batch, in
+  one of :data:`MODES`;
 * :func:`check_export` compares it with the eager model under onnxruntime (:class:`CheckReport`);
 
 Imports are lazy: ``import epfv2_zoo.export`` does not import onnx or onnxruntime.
@@ -23,7 +24,14 @@ _LAZY = {
     "make_wrapper": "epfv2_zoo.export.wrappers",
 }
 
-__all__ = sorted(_LAZY)
+#: ``clip``: whole clips; ``stream``: one frame and the explicit state; ``encoder`` / ``decoder``: the stream step
+#: split at ``model.encode`` (images -> features; features + state -> pose + next state), :mod:`epfv2_zoo.export.split`.
+#: Defined here, without torch, for the CLI's ``--mode`` choices.
+MODES = ("clip", "stream", "encoder", "decoder")
+#: The modes whose graph takes one frame per call.
+PER_FRAME = ("stream", "encoder", "decoder")
+
+__all__ = sorted([*_LAZY, "MODES", "PER_FRAME"])
 
 
 def __getattr__(name: str) -> Any:

@@ -8,7 +8,9 @@ Cases, each at a batch size other than the export's (so the dynamic batch axis i
 * ``synthetic``: drifting textures and a smooth walking trajectory (:func:`~epfv2_zoo.export.inputs.synthetic_clip`).
 
 In stream mode each case is a sequence longer than the temporal window, the graph's ``next_*`` state outputs fed
-back as inputs every frame, and every output (pose and state) compared on every frame. Differences are max
+back as inputs every frame, and every output (pose and state) compared on every frame. A decoder graph
+(:mod:`epfv2_zoo.export.split`) is checked the same way, fed ``model.encode``'s features of each frame against the
+eager step on the images; an encoder graph's features are compared with ``model.encode`` on every frame. Differences are max
 absolute differences (m for joints; booleans compared as 0/1).
 """
 
@@ -52,7 +54,8 @@ class CheckReport:
 
     def summary(self) -> str:
         """A few lines for the console."""
-        what = f"{self.frames}-frame clips" if self.mode == "clip" else f"{self.frames} streamed frames"
+        what = {"clip": f"{self.frames}-frame clips", "encoder": f"{self.frames} frames"}.get(
+            self.mode, f"{self.frames} streamed frames")
         lines = [f"onnxruntime {self.onnxruntime_version}: {self.mode} mode, batch {self.batch_size}, {what} per case",
                  "  cases: " + ", ".join(f"{k} {v:.2e}" for k, v in self.cases.items())]
         lines += [f"  {name:<22} max abs diff {diff:.2e}" for name, diff in self.max_abs_diff.items()]
@@ -116,6 +119,16 @@ def _check_stream(model: EPFv2, wrapper: StreamExportWrapper, session, clip: Cli
     return diffs
 
 
+def _check_encoder(model: EPFv2, session, clip: ClipInputs) -> dict[str, float]:
+    worst = 0.0
+    for k in range(clip.images.shape[1]):
+        images = clip.images[:, k]
+        (got,) = session.run(["features"], {"images": images.numpy()})
+        with torch.no_grad():
+            worst = max(worst, _diff(model.encode(images[:, None])[0][:, 0], got))
+    return {"features": worst}
+
+
 def check_export(model: EPFv2, exported: ExportedModel, *, batch_size: int = 2, frames: int | None = None,
                  tolerance: float = DEFAULT_TOLERANCE, seed: int = 0, threads: int | None = None) -> CheckReport:
     """Run ``exported`` with onnxruntime and the eager ``model`` on the same inputs; report the differences.
@@ -124,7 +137,7 @@ def check_export(model: EPFv2, exported: ExportedModel, *, batch_size: int = 2, 
         model: the float32 model that was exported (run in eval mode; its training flag is restored).
         exported: what :func:`~epfv2_zoo.export.onnx_export.export_onnx` returned.
         batch_size: batch of the check inputs (the export used 1, so 2 tests the dynamic batch axis).
-        frames: stream mode: frames per sequence (default ``window + 4``, longer than the window); clip mode:
+        frames: per-frame modes: frames per sequence (default ``window + 4``, longer than the window); clip mode:
             ignored (the graph's T).
         tolerance: the pass threshold on the max abs difference.
         seed: input seed.
@@ -137,15 +150,19 @@ def check_export(model: EPFv2, exported: ExportedModel, *, batch_size: int = 2, 
     try:
         wrapper = make_wrapper(model, exported.rig, exported.mode)
         session = ort_session(exported.path, threads=threads)
-        stream = exported.mode == "stream"
-        t = (frames or model.cfg.decoder.window + 4) if stream else exported.frames
+        per_frame = exported.mode != "clip"
+        t = (frames or model.cfg.decoder.window + 4) if per_frame else exported.frames
         args = (exported.rig, batch_size, t, exported.height, exported.width)
         clips = {"random": random_clip(*args, seed=seed), "synthetic": synthetic_clip(*args, seed=seed + 1)}
         report = CheckReport(mode=exported.mode, onnxruntime_version=ort.__version__, tolerance=tolerance,
                              batch_size=batch_size, frames=t)
         for case, clip in clips.items():
-            diffs = (_check_stream(model, wrapper, session, clip) if stream
-                     else _check_clip(model, wrapper, session, clip))
+            if isinstance(wrapper, StreamExportWrapper):  # the decoder's too
+                diffs = _check_stream(model, wrapper, session, clip)
+            elif exported.mode == "encoder":
+                diffs = _check_encoder(model, session, clip)
+            else:
+                diffs = _check_clip(model, wrapper, session, clip)
             report.cases[case] = max(diffs.values())
             for name, d in diffs.items():
                 report.max_abs_diff[name] = max(report.max_abs_diff.get(name, 0.0), d)

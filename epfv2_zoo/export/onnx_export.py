@@ -1,14 +1,16 @@
-"""Export an EPFv2 model to ONNX (TorchScript exporter, ``torch.onnx.export(dynamo=False)``) in clip or stream mode.
+"""Export an EPFv2 model to ONNX (TorchScript exporter, ``torch.onnx.export(dynamo=False)``) in clip or stream mode,
+or as the stream step split at the backbone's features (encoder and decoder, :mod:`epfv2_zoo.export.split`).
 
 The graph's inputs and outputs are those of :mod:`epfv2_zoo.export.wrappers` (flat tensors; the camera model of
 every view baked in). Only the batch axis is dynamic. The file carries its contract as ONNX metadata
-(``metadata_props``): ``epfv2.mode``, ``epfv2.model``, ``epfv2.view_models`` (JSON list), ``epfv2.frames``,
-``epfv2.state_pairs`` (stream: JSON ``{output: input}`` to feed back each frame), ``epfv2.units`` and
+(``metadata_props``): ``epfv2.mode``, ``epfv2.model``, ``epfv2.weights`` (:func:`weights_fingerprint`), ``epfv2.view_models`` (JSON list), ``epfv2.frames``,
+``epfv2.features`` (encoder and decoder: ``[V, L, C]``), ``epfv2.state_pairs`` (stream and decoder: JSON ``{output: input}`` to feed back each frame), ``epfv2.units`` and
 ``epfv2.frames_convention``, so a runtime without this package can use it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import warnings
 from dataclasses import dataclass, field
@@ -16,6 +18,7 @@ from pathlib import Path
 
 import torch
 
+from epfv2_zoo.export import MODES, PER_FRAME
 from epfv2_zoo.export.inputs import random_clip
 from epfv2_zoo.export.wrappers import StreamExportWrapper, make_wrapper
 from epfv2_zoo.geometry.rig import Rig
@@ -24,7 +27,6 @@ from epfv2_zoo.models.epfv2 import EPFv2
 
 Tensor = torch.Tensor
 
-MODES = ("clip", "stream")
 DEFAULT_OPSET = 17
 
 
@@ -41,9 +43,10 @@ class ExportedModel:
     views: int
     height: int
     width: int
-    frames: int  # clip length T (1 in stream mode)
+    frames: int  # clip length T (1 in the per-frame modes)
     opset: int
-    state_pairs: dict[str, str] = field(default_factory=dict)  # stream: {output name: input name}
+    state_pairs: dict[str, str] = field(default_factory=dict)  # stream, decoder: {output name: input name}
+    feature_shape: tuple[int, ...] | None = None  # encoder, decoder: (V, L, C) of the features between them
 
 
 def _check_size(model: EPFv2, views: int | None, height: int | None, width: int | None) -> tuple[int, int, int]:
@@ -61,12 +64,14 @@ def _check_size(model: EPFv2, views: int | None, height: int | None, width: int 
 def example_inputs(wrapper, rig: Rig, batch: int, frames: int, height: int, width: int,
                    seed: int = 0) -> list[Tensor]:
     """Flat inputs for ``wrapper`` (its ``input_names`` order) from :func:`random_clip`: the whole clip in clip
-    mode; its first frame and the empty state in stream mode. Identity-conditioned models get ``subject = 1.7``."""
+    mode; its first frame (and the empty state) in the per-frame modes. Identity-conditioned models get
+    ``subject = 1.7``."""
     clip = random_clip(rig, batch, frames, height, width, seed)
     subject = default_subject(wrapper, batch)
-    if isinstance(wrapper, StreamExportWrapper):
+    if wrapper.mode in PER_FRAME:
         images, pose = clip.frame(0)
-        return wrapper.flat_inputs(images, pose, clip.rig, subject, wrapper.initial_state(batch))
+        state = wrapper.initial_state(batch) if isinstance(wrapper, StreamExportWrapper) else []
+        return wrapper.flat_inputs(images, pose, clip.rig, subject, state)
     return wrapper.flat_inputs(clip.images, clip.world_from_headset, clip.rig, subject)
 
 
@@ -83,8 +88,10 @@ def export_onnx(model: EPFv2, path: str | Path, mode: str = "clip", *, views: in
     Args:
         model: the network, float32 (exported in eval mode; its training flag is restored afterwards).
         path: the ``.onnx`` file to write.
-        mode: ``"clip"`` (``images (B, T, V, C, H, W)`` -> outputs ``(B, T, ...)``) or ``"stream"`` (one frame plus
-            the explicit state -> this frame's outputs and the next state; see :mod:`epfv2_zoo.export.wrappers`).
+        mode: ``"clip"`` (``images (B, T, V, C, H, W)`` -> outputs ``(B, T, ...)``), ``"stream"`` (one frame plus
+            the explicit state -> this frame's outputs and the next state; see :mod:`epfv2_zoo.export.wrappers`),
+            ``"encoder"`` or ``"decoder"`` (the stream step split at the backbone's features:
+            :mod:`epfv2_zoo.export.split`).
         views, height, width: the input contract; default (and must equal) the model config's.
         frames: clip length T (clip mode; default the temporal window, capped at ``max_frames``); fixed in the graph.
         opset: ONNX opset.
@@ -99,9 +106,9 @@ def export_onnx(model: EPFv2, path: str | Path, mode: str = "clip", *, views: in
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     v, h, w = _check_size(model, views, height, width)
     cfg = model.cfg
-    if mode == "stream":
+    if mode in PER_FRAME:
         if frames not in (None, 1):
-            raise ValueError(f"stream mode exports one frame per call; got frames={frames}")
+            raise ValueError(f"{mode} mode exports one frame per call; got frames={frames}")
         t = 1
     else:
         t = min(cfg.decoder.window, cfg.max_frames) if frames is None else int(frames)
@@ -137,15 +144,25 @@ def export_onnx(model: EPFv2, path: str | Path, mode: str = "clip", *, views: in
                               do_constant_folding=True)
     finally:
         model.train(was_training)
-    state_pairs = wrapper.state_pairs if mode == "stream" else {}
+    state_pairs = wrapper.state_pairs if isinstance(wrapper, StreamExportWrapper) else {}
     exported = ExportedModel(path=path, mode=mode, input_names=names_in, output_names=names_out, rig=rig,
                              view_models=wrapper.view_models, views=v, height=h, width=w, frames=t, opset=opset,
-                             state_pairs=state_pairs)
-    _write_metadata(exported, cfg.name)
+                             state_pairs=state_pairs, feature_shape=getattr(wrapper, "feature_shape", None))
+    _write_metadata(exported, cfg.name, weights_fingerprint(model))
     return exported
 
 
-def _write_metadata(exported: ExportedModel, model_name: str) -> None:
+def weights_fingerprint(model: EPFv2) -> str:
+    """The first 16 hex digits of a SHA-256 over the state dict (names, shapes and values, in order): an encoder
+    and a decoder graph exported from the same weights carry the same one (``epfv2.weights``)."""
+    digest = hashlib.sha256()
+    for name, tensor in model.state_dict().items():
+        digest.update(f"{name}{tuple(tensor.shape)}{tensor.dtype}".encode())
+        digest.update(tensor.detach().cpu().reshape(-1).contiguous().view(torch.uint8).numpy().tobytes())
+    return digest.hexdigest()[:16]
+
+
+def _write_metadata(exported: ExportedModel, model_name: str, weights: str) -> None:
     import onnx
 
     proto = onnx.load(str(exported.path))
@@ -161,12 +178,15 @@ def _write_metadata(exported: ExportedModel, model_name: str) -> None:
         "epfv2.rig_name": exported.rig.name,
         "epfv2.param_names": json.dumps(names),
         "epfv2.model": model_name,
+        "epfv2.weights": weights,
         "epfv2.view_models": json.dumps(list(exported.view_models)),
         "epfv2.frames": str(exported.frames),
         "epfv2.state_pairs": json.dumps(exported.state_pairs),
         "epfv2.units": "metres; image_size = (width, height) px; images in [0, 1]",
         "epfv2.frames_convention": "headset x left, y up, z forward; camera OpenCV; a_from_b maps b to a",
     }
+    if exported.feature_shape is not None:  # the encoder's output shape is symbolic in its graph
+        meta["epfv2.features"] = json.dumps(list(exported.feature_shape))
     for key, value in meta.items():
         entry = proto.metadata_props.add()
         entry.key, entry.value = key, value

@@ -40,7 +40,8 @@ class QuantizedModel:
 def calibration_feeds(fp32_path: str | Path, sequences: Iterable[tuple[np.ndarray, np.ndarray]],
                       max_feeds: int = 64) -> list[dict[str, np.ndarray]]:
     """Graph input dicts for calibration: ``sequences`` of ``(images (T, V, C, H, W), world_from_headset (T, 4,
-    4))``; a stream-mode graph is stepped through each (state fed back), a clip-mode graph gets each clip whole.
+    4))``; a stream-mode graph is stepped through each (state fed back), a clip-mode graph gets each clip whole, an
+    encoder graph each frame.
     At most ``max_feeds`` dicts."""
     import onnxruntime as ort
 
@@ -49,7 +50,13 @@ def calibration_feeds(fp32_path: str | Path, sequences: Iterable[tuple[np.ndarra
     session = ort.InferenceSession(str(fp32_path), providers=["CPUExecutionProvider"])
     meta = dict(session.get_modelmeta().custom_metadata_map)
     feeds: list[dict[str, np.ndarray]] = []
-    if meta.get("epfv2.mode") == "stream":
+    mode = meta.get("epfv2.mode")
+    check_quantizable(mode)
+    if mode == "encoder":
+        for images, _ in sequences:
+            feeds += [{"images": images[t][None].astype(np.float32)} for t in range(images.shape[0])]
+        return feeds[:max_feeds]
+    if mode == "stream":
         tracker = OnnxTracker(fp32_path)
         for images, poses in sequences:
             tracker.reset()
@@ -86,16 +93,25 @@ class _Reader:
         return next(self._feeds, None)
 
 
+def check_quantizable(mode: str | None) -> None:
+    """``ValueError`` for a graph that is not quantised: the decoder half of a split export."""
+    if mode == "decoder":
+        raise ValueError("the decoder step of a split export is not quantised: it is a few MFLOPs of one-token "
+                         "products whose time is op dispatch (docs/results/decoder_step.md), and int8 would add "
+                         "quantise/dequantise pairs to it. Quantise the encoder (--mode encoder --quantize int8)")
+
+
 def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence[dict[str, np.ndarray]], *,
-                    per_channel: bool = True, keep_float: Sequence[str] = DEFAULT_KEEP_FLOAT) -> QuantizedModel:
+                    per_channel: bool = True, keep_float: Sequence[str] | None = None) -> QuantizedModel:
     """Write the int8 (QDQ) version of ``fp32_path`` to ``out_path`` (module docstring).
 
     Args:
-        fp32_path: a float32 export (clip or stream mode).
+        fp32_path: a float32 export (clip, stream or encoder mode).
         out_path: the ``.onnx`` file to write.
         feeds: calibration input dicts (:func:`calibration_feeds`); at least one.
         per_channel: per-output-channel weight scales (recommended for convolutions).
-        keep_float: node names or op types to leave in float32 (default :data:`DEFAULT_KEEP_FLOAT`; () for none).
+        keep_float: node names or op types to leave in float32 (default: those of :data:`DEFAULT_KEEP_FLOAT` the
+            graph has, i.e. none in an encoder graph; () for none).
     """
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
@@ -107,6 +123,8 @@ def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence
     source = onnx.load(str(fp32_path))
     node_names = {n.name for n in source.graph.node}
     op_types = {n.op_type for n in source.graph.node}
+    if keep_float is None:
+        keep_float = tuple(k for k in DEFAULT_KEEP_FLOAT if k in op_types)
     unknown = [k for k in keep_float if k not in node_names and k not in op_types]
     if unknown:
         raise ValueError(f"keep_float names no node or op type of {fp32_path.name}: {unknown}")

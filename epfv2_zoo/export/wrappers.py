@@ -99,6 +99,9 @@ def _static_projection(view_models: tuple[str, ...]) -> Iterator[None]:
 class _ExportWrapper(nn.Module):
     """Shared parts: the baked rig layout, the model's optional inputs/outputs and the output flattening."""
 
+    #: What ``export_onnx`` calls this graph (its ``mode`` argument and the file's ``epfv2.mode``).
+    mode: str = ""
+
     def __init__(self, model: EPFv2, rig: Rig | RigBatch) -> None:
         super().__init__()
         if isinstance(rig, Rig):
@@ -166,6 +169,8 @@ class ClipExportWrapper(_ExportWrapper):
     (identity-conditioned models) -> the tensors of :attr:`output_names` (module docstring).
     """
 
+    mode = "clip"
+
     @property
     def input_names(self) -> list[str]:
         return self._leading_inputs("images")
@@ -192,6 +197,8 @@ class StreamExportWrapper(_ExportWrapper):
     ``lstm_hidden``, ``lstm_cell``). Outputs: this frame's pose tensors (no T axis), then ``next_<state name>`` for
     every state input, in the same order.
     """
+
+    mode = "stream"
 
     def __init__(self, model: EPFv2, rig: Rig | RigBatch) -> None:
         super().__init__(model, rig)
@@ -253,17 +260,25 @@ class StreamExportWrapper(_ExportWrapper):
 
     def forward(self, *inputs: Tensor) -> tuple[Tensor, ...]:
         images, pose, rig, subject, rest = self._split(inputs)
-        state = self.tensors_to_state(rest)
+        return self._step(images, pose, rig, subject, rest)
+
+    def _step(self, images: Tensor | None, pose: Tensor | None, rig: RigBatch, subject: Tensor | None,
+              state: Sequence[Tensor], **step_kwargs) -> tuple[Tensor, ...]:
+        """One ``model.forward_step`` on flat state tensors -> this frame's pose tensors, then the next state's."""
         with self._projection():
-            out, new_state = self.model.forward_step(images, rig, pose, state, subject)
+            out, new_state = self.model.forward_step(images, rig, pose, self.tensors_to_state(state), subject,
+                                                     **step_kwargs)
         pose_out = [t[:, 0] for t in self._flatten(out)]
         return tuple(pose_out + self.state_to_tensors(new_state))
 
 
-def make_wrapper(model: EPFv2, rig: Rig | RigBatch, mode: str) -> ClipExportWrapper | StreamExportWrapper:
-    """The wrapper for ``mode`` ``"clip"`` or ``"stream"`` (in eval mode)."""
-    if mode == "clip":
-        return ClipExportWrapper(model, rig).eval()
-    if mode == "stream":
-        return StreamExportWrapper(model, rig).eval()
-    raise ValueError(f"mode must be 'clip' or 'stream', got {mode!r}")
+def make_wrapper(model: EPFv2, rig: Rig | RigBatch, mode: str) -> _ExportWrapper:
+    """The wrapper for ``mode`` ``"clip"``, ``"stream"``, ``"encoder"`` or ``"decoder"`` (in eval mode; the last two:
+    :mod:`epfv2_zoo.export.split`)."""
+    from epfv2_zoo.export.split import DecoderExportWrapper, EncoderExportWrapper
+
+    wrappers = {w.mode: w for w in (ClipExportWrapper, StreamExportWrapper, EncoderExportWrapper,
+                                    DecoderExportWrapper)}
+    if mode not in wrappers:
+        raise ValueError(f"mode must be one of {sorted(wrappers)}, got {mode!r}")
+    return wrappers[mode](model, rig).eval()

@@ -207,8 +207,9 @@ class EPFv2(nn.Module):
         """One frame of causal inference with an explicit KV cache; equals :meth:`forward` on the whole sequence.
 
         Args:
-            images: ``(B, V, C, H, W)``; world_from_headset: ``(B, 4, 4)`` or None; state: from
-                :meth:`init_stream_state` or the previous call.
+            images: ``(B, V, C, H, W)``, or None with ``features`` given and ``validate=False`` (an exported decoder
+                graph, :mod:`epfv2_zoo.export.split`, whose runtime checks its inputs); world_from_headset:
+                ``(B, 4, 4)`` or None; state: from :meth:`init_stream_state` or the previous call.
             projector: ``ViewProjector(rig)`` built once for a stream of frames (what ``stream()``'s tracker
                 passes), or None to build it in this call.
             validate: False skips :meth:`validate_inputs` (a compiled tracker checks the frame before the graph).
@@ -218,14 +219,16 @@ class EPFv2(nn.Module):
         Returns:
             This frame's outputs with a T axis of 1, and the new state.
         """
-        x = images[:, None]
+        if images is None and (features is None or validate):
+            raise ValueError("forward_step needs this frame's images (images=None only with features= and "
+                             "validate=False)")
         w = None if world_from_headset is None else world_from_headset[:, None]
-        b = images.shape[0]
+        b = (features[0] if images is None else images).shape[0]
         if validate:
-            self.validate_inputs(x, rig, w, None)
+            self.validate_inputs(images[:, None], rig, w, None)
             if features is not None:
                 check_features(self, features, b)
-        feats, pos = self.encode(x) if features is None else features
+        feats, pos = self.encode(images[:, None]) if features is None else features
         q = self.query(feats, w, subject, previous=state.previous_pose, has_previous=state.has_previous)[:, 0]
         f = feats[:, 0]
         new_caches = []

@@ -7,6 +7,6 @@ sequence). The rig the graph was exported with travels inside the file (its meta
 camera layout is a rig JSON file (:func:`rig_tensors`).
 """
 
-from epfv2_zoo.runtime.tracker import OnnxStepOutput, OnnxTracker, rig_tensors
+from epfv2_zoo.runtime.tracker import OnnxEncoder, OnnxStepOutput, OnnxTracker, check_images, rig_tensors
 
-__all__ = ["OnnxStepOutput", "OnnxTracker", "rig_tensors"]
+__all__ = ["OnnxEncoder", "OnnxStepOutput", "OnnxTracker", "check_images", "rig_tensors"]

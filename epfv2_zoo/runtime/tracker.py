@@ -1,7 +1,8 @@
 """``OnnxTracker``: ``step(images, world_from_headset)`` / ``reset()`` around a stream-mode ONNX file (numpy only).
 
-The file's inputs and outputs are the stream wrapper's (:mod:`epfv2_zoo.export.wrappers`): this frame's images and
-headset pose, the rig tensors (``params (B, V, P)``, ``image_size (B, V, 2)`` as (width, height) px,
+The file's inputs and outputs are the stream wrapper's (:mod:`epfv2_zoo.export.wrappers`): this frame's images (a
+decoder-mode file, :mod:`epfv2_zoo.export.split`: the backbone's features instead, from :class:`OnnxEncoder` or an
+engine of the user's) and headset pose, the rig tensors (``params (B, V, P)``, ``image_size (B, V, 2)`` as (width, height) px,
 ``headset_from_camera (B, V, 4, 4)`` m), and the state (``previous_pose``, ``has_previous``, per temporal layer the
 KV cache); every state input ``X`` has an output ``next_X`` that is fed back on the next frame. The export writes what
 a runtime needs into the file's metadata (``epfv2.*`` keys): the state pairs, the rig tensors of the export rig, the
@@ -35,6 +36,65 @@ class OnnxStepOutput:
 
 def _metadata(session: Any) -> dict[str, str]:
     return dict(session.get_modelmeta().custom_metadata_map)
+
+
+def _session(path: Path, threads: int | None, providers: list[str] | None) -> Any:
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    if threads is not None:
+        options.intra_op_num_threads = int(threads)
+    return ort.InferenceSession(str(path), options, providers=providers or ["CPUExecutionProvider"])
+
+
+def _batched(array: Any, name: str, shape: tuple[int, ...], layout: str) -> np.ndarray:
+    """``array`` with a batch axis (one is added to a single sample), checked to be ``shape``."""
+    array = np.asarray(array)
+    if array.ndim == len(shape) - 1:
+        array = array[None]
+    if array.shape != shape:
+        raise ValueError(f"{name} must be {layout} = {shape}, got {array.shape}")
+    return array
+
+
+def check_images(images: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``images`` ``(B, V, C, H, W)`` (or one sample without B) as float32 of ``shape``; ``ValueError`` for a wrong
+    shape, an integer dtype, or values outside [0, 1] or not finite."""
+    images = _batched(images, "images", shape, "(B, V, C, H, W)")
+    if not np.issubdtype(images.dtype, np.floating):
+        raise ValueError(f"images must be floating point in [0, 1], got {images.dtype} (8-bit: images / 255)")
+    lo, hi = float(images.min()), float(images.max())
+    if not (np.isfinite(lo) and np.isfinite(hi)) or lo < 0.0 or hi > 1.0:
+        raise ValueError(f"images must be finite and in [0, 1], got values in [{lo:.4g}, {hi:.4g}]")
+    return images.astype(np.float32)
+
+
+class OnnxEncoder:
+    """The backbone of a split export: ``encoder(images)`` -> ``features (B, V, L, C)`` float32, what the
+    decoder-mode file of the same weights takes (``epfv2 export NAME --mode encoder``).
+
+    Args:
+        path: the encoder ``.onnx`` file (float32 or int8); threads, providers: as :class:`OnnxTracker`'s.
+        batch_size: frames encoded per call.
+    """
+
+    def __init__(self, path: str | Path, *, batch_size: int = 1, threads: int | None = None,
+                 providers: list[str] | None = None) -> None:
+        self.path = Path(path)
+        self.session = _session(self.path, threads, providers)
+        self.metadata = _metadata(self.session)
+        if self.metadata.get("epfv2.mode") != "encoder":
+            raise ValueError(f"{self.path} is not an epfv2 encoder export (mode {self.metadata.get('epfv2.mode')!r}):"
+                             " export it with `epfv2 export NAME --mode encoder`")
+        self.batch_size = int(batch_size)
+        self.image_shape = (self.batch_size, *(int(d) for d in self.session.get_inputs()[0].shape[1:]))
+        #: ``(V, L, C)`` of the features (in the metadata: the graph's output shape is symbolic).
+        self.feature_shape = tuple(json.loads(self.metadata["epfv2.features"]))
+
+    def __call__(self, images: Any) -> np.ndarray:
+        """``images (V, C, H, W)`` or ``(B, V, C, H, W)`` in [0, 1] -> ``features (B, V, L, C)``."""
+        (features,) = self.session.run(["features"], {"images": check_images(images, self.image_shape)})
+        return features
 
 
 def rig_tensors(rig: str | Path | dict, view_models: list[str], param_names: dict[str, list[str]],
@@ -74,34 +134,41 @@ class OnnxTracker:
     """Frame-by-frame tracking with a stream-mode ONNX file (module docstring).
 
     Args:
-        path: the ``.onnx`` file written by ``epfv2 export ... --mode stream`` (float32 or int8).
+        path: the ``.onnx`` file written by ``epfv2 export ... --mode stream`` (float32 or int8), or by ``--mode
+            decoder`` (the step after the backbone: it takes ``step(features=...)``, or images with ``encoder``).
         rig: another calibration of the exported camera layout (a rig JSON file or mapping); default: the rig the
             file was exported with.
+        encoder: a decoder-mode file's encoder (``--mode encoder`` of the same weights; a path or an
+            :class:`OnnxEncoder`): ``step(images, ...)`` then runs both.
         batch_size: streams stepped together.
         threads: onnxruntime intra-op threads (default: onnxruntime's).
         providers: onnxruntime execution providers (default CPU).
     """
 
-    def __init__(self, path: str | Path, rig: str | Path | dict | None = None, *, batch_size: int = 1,
-                 threads: int | None = None, providers: list[str] | None = None) -> None:
-        import onnxruntime as ort
-
-        options = ort.SessionOptions()
-        if threads is not None:
-            options.intra_op_num_threads = int(threads)
+    def __init__(self, path: str | Path, rig: str | Path | dict | None = None, *,
+                 encoder: str | Path | OnnxEncoder | None = None, batch_size: int = 1, threads: int | None = None,
+                 providers: list[str] | None = None) -> None:
         self.path = Path(path)
-        self.session = ort.InferenceSession(str(self.path), options, providers=providers or ["CPUExecutionProvider"])
+        self.session = _session(self.path, threads, providers)
         meta = _metadata(self.session)
-        if meta.get("epfv2.mode") != "stream":
-            raise ValueError(f"{self.path} is not a stream-mode epfv2 export (mode {meta.get('epfv2.mode')!r}): "
-                             "export it with `epfv2 export NAME --mode stream`")
+        self.mode = meta.get("epfv2.mode")
+        if self.mode not in ("stream", "decoder"):
+            raise ValueError(f"{self.path} is not a stream-mode epfv2 export (mode {self.mode!r}): "
+                             "export it with `epfv2 export NAME --mode stream` (or --mode decoder)")
         self.state_pairs: dict[str, str] = json.loads(meta["epfv2.state_pairs"])
         self.view_models: list[str] = json.loads(meta["epfv2.view_models"])
         self.inputs = {i.name: i for i in self.session.get_inputs()}
         self.output_names = [o.name for o in self.session.get_outputs()]
         self.batch_size = int(batch_size)
-        images = self.inputs["images"].shape  # (B, V, C, H, W)
-        self.image_shape = tuple(int(d) for d in images[1:])
+        if self.mode == "stream" and encoder is not None:
+            raise ValueError(f"{self.path} runs its own backbone (stream mode): encoder= is for a decoder-mode file")
+        #: ``(B, V, L, C)`` of a decoder-mode file's features input (None in stream mode).
+        self.feature_shape = (None if self.mode == "stream"
+                              else (self.batch_size, *(int(d) for d in self.inputs["features"].shape[1:])))
+        self.encoder = None if encoder is None else self._encoder(encoder, meta, threads, providers)
+        #: ``(B, V, C, H, W)`` of the images ``step`` takes (None: a decoder-mode file without an encoder).
+        self.image_shape = (self.encoder.image_shape if self.encoder is not None else None if self.mode == "decoder"
+                            else (self.batch_size, *(int(d) for d in self.inputs["images"].shape[1:])))
         if rig is None:
             if "epfv2.rig" not in meta:
                 raise ValueError(f"{self.path} carries no rig (exported by an older epfv2_zoo): pass rig=FILE")
@@ -131,34 +198,55 @@ class OnnxTracker:
         self.state = state
         self.frames_seen = 0
 
-    def _check(self, images: np.ndarray, pose: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
-        images = np.asarray(images)
-        if images.ndim == 4:
-            images = images[None]
-        if images.shape != (self.batch_size, *self.image_shape):
-            raise ValueError(f"images must be (B, V, C, H, W) = {(self.batch_size, *self.image_shape)}, "
-                             f"got {images.shape}")
-        if not np.issubdtype(images.dtype, np.floating):
-            raise ValueError(f"images must be floating point in [0, 1], got {images.dtype} (8-bit: images / 255)")
-        lo, hi = float(images.min()), float(images.max())
-        if not (np.isfinite(lo) and np.isfinite(hi)) or lo < 0.0 or hi > 1.0:
-            raise ValueError(f"images must be finite and in [0, 1], got values in [{lo:.4g}, {hi:.4g}]")
+    def _encoder(self, encoder: str | Path | OnnxEncoder, meta: dict[str, str], threads: int | None,
+                 providers: list[str] | None) -> OnnxEncoder:
+        """The encoder, checked to be of this decoder's weights and to give the features it takes."""
+        if not isinstance(encoder, OnnxEncoder):
+            encoder = OnnxEncoder(encoder, batch_size=self.batch_size, threads=threads, providers=providers)
+        if encoder.metadata.get("epfv2.weights") != meta.get("epfv2.weights"):
+            raise ValueError(f"{encoder.path} and {self.path} were exported from different weights "
+                             f"({encoder.metadata.get('epfv2.model')!r} {encoder.metadata.get('epfv2.weights')}, "
+                             f"{meta.get('epfv2.model')!r} {meta.get('epfv2.weights')}): export both from one model")
+        if (self.batch_size, *encoder.feature_shape) != self.feature_shape or encoder.batch_size != self.batch_size:
+            raise ValueError(f"{encoder.path} gives features {(encoder.batch_size, *encoder.feature_shape)}, "
+                             f"{self.path} takes {self.feature_shape}")
+        return encoder
+
+    def _pose(self, pose: Any) -> np.ndarray | None:
         if pose is None:
             if self.needs_pose:
                 raise ValueError("this model builds its query from the headset pose: pass world_from_headset")
-            return images.astype(np.float32), None
-        pose = np.asarray(pose, np.float32)
-        if pose.ndim == 2:
-            pose = pose[None]
-        if pose.shape != (self.batch_size, 4, 4):
-            raise ValueError(f"world_from_headset must be (B, 4, 4) = {(self.batch_size, 4, 4)}, got {pose.shape}")
-        return images.astype(np.float32), pose
+            return None
+        return _batched(np.asarray(pose, np.float32), "world_from_headset", (self.batch_size, 4, 4), "(B, 4, 4)")
 
-    def step(self, images: np.ndarray, world_from_headset: np.ndarray | None = None) -> OnnxStepOutput:
-        """Consume one frame: ``images (V, C, H, W)`` or ``(B, V, C, H, W)`` in [0, 1], ``world_from_headset
-        (4, 4)`` or ``(B, 4, 4)`` (m); returns its pose."""
-        images, pose = self._check(images, world_from_headset)
-        feed = {"images": images, **self.rig, **self.state}
+    def _frame_input(self, images: Any, features: Any) -> tuple[str, np.ndarray]:
+        """The graph's frame input: ``("images", ...)`` (stream mode) or ``("features", ...)`` (decoder mode)."""
+        if self.mode == "stream":
+            if features is not None:
+                raise ValueError(f"{self.path} runs its own backbone (stream mode) and takes no features=: pass the "
+                                 "images (a decoder-mode export takes features)")
+            return "images", check_images(images, self.image_shape)
+        if (images is None) == (features is None):
+            raise ValueError("a decoder-mode file takes this frame's features= (or images, with an encoder): pass "
+                             "one of them" if images is None else "pass images or features=, not both")
+        if images is not None:
+            if self.encoder is None:
+                raise ValueError(f"{self.path} is the decoder of a split export: pass step(features=...) from your "
+                                 "encoder, or OnnxTracker(path, encoder=ENCODER.onnx) to pass images")
+            return "features", self.encoder(images)
+        features = _batched(features, "features", self.feature_shape, "(B, V, L, C)")
+        if not np.issubdtype(features.dtype, np.floating) or not np.isfinite(features).all():
+            raise ValueError(f"features must be finite floating-point values, got {features.dtype}"
+                             + (" with NaN or inf" if np.issubdtype(features.dtype, np.floating) else ""))
+        return "features", features.astype(np.float32)
+
+    def step(self, images: Any = None, world_from_headset: Any = None, *, features: Any = None) -> OnnxStepOutput:
+        """Consume one frame: ``images (V, C, H, W)`` or ``(B, V, C, H, W)`` in [0, 1] (a decoder-mode file:
+        ``features (V, L, C)`` or ``(B, V, L, C)``, the encoder's output, or images with ``encoder=``),
+        ``world_from_headset (4, 4)`` or ``(B, 4, 4)`` (m); returns its pose."""
+        name, frame = self._frame_input(images, features)
+        pose = self._pose(world_from_headset)
+        feed = {name: frame, **self.rig, **self.state}
         if self.needs_pose:
             feed["world_from_headset"] = pose
         outputs = dict(zip(self.output_names, self.session.run(self.output_names, feed)))
