@@ -175,3 +175,11 @@ def test_cli_bench_latency_quick(tmp_path, capsys):
     assert "int8 (ours, QDQ)" in text and "OnnxTracker.step" in text and result["cpu_features"] in text
     # the decoder step exported alone (features as inputs) gives the eager step's outputs, timed beside it
     assert row["decoder_step_onnx_ms"] > 0 and row["decoder_step_onnx_diff"] < 1e-4 and "KV step, onnxruntime" in text
+
+
+def test_decoder_step_benchmark_times_the_decoder_export_bare_and_through_the_runtime():
+    from epfv2_zoo.bench.decoder_step import profile_step
+
+    (p,) = profile_step("epfv2-tiny", peak_gflops=50.0, warmup=1, repeats=3, profiled=2, compiled=False)
+    assert p.step_ms > 0 and p.onnx_ms > 0 and p.runtime_ms > 0
+    assert p.onnx_max_diff < 1e-4  # both the bare session and OnnxTracker.step give the eager step's outputs

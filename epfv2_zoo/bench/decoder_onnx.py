@@ -1,70 +1,59 @@
-"""The decoder + heads KV step exported alone to ONNX and run by onnxruntime: the deployed step's cost.
+"""The decoder + heads KV step in onnxruntime: the decoder half of a split export, timed on its own.
 
-The stream-mode file (:mod:`epfv2_zoo.export`) runs the backbone in the same call, whose convolutions are hundreds of
-times the decoder's arithmetic, so its latency says nothing about the step. Here the graph takes the backbone's
-features instead of the images (:class:`DecoderStepExport`), and times what
-:func:`~epfv2_zoo.bench.decoder_step.steady_state_step` times eagerly and
+The stream-mode file runs the backbone in the same call, whose convolutions are hundreds of times the decoder's
+arithmetic, so its latency says nothing about the step. The decoder-mode export (``epfv2 export --mode decoder``,
+:mod:`epfv2_zoo.export.split`, what ``OnnxTracker`` runs beside an encoder) takes the backbone's features instead of
+the images; here it is timed on what :func:`~epfv2_zoo.bench.decoder_step.steady_state_step` times eagerly and
 :func:`~epfv2_zoo.bench.decoder_step.compiled_steady_state_step` compiled: the same frame, features and full cache.
-Bench-only: the exported step is not a format the runtime loads.
 """
 
 from __future__ import annotations
 
 import tempfile
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import torch
 
-from epfv2_zoo.export.wrappers import StreamExportWrapper
-
-Tensor = torch.Tensor
-
 #: The pose outputs compared with the eager step (m; the Cholesky factor in m as well).
 COMPARED = ("joints_headset", "proposal", "cholesky")
 
 
-class DecoderStepExport(StreamExportWrapper):
-    """:class:`StreamExportWrapper` whose graph takes ``features (B, 1, V, L, C)`` and ``pos (L, C)`` (what
-    ``model.encode(images[:, None])`` returns) before the wrapper's own inputs, and runs no backbone. The images
-    input is then unused, and the exporter drops it."""
-
-    def forward(self, features: Tensor, pos: Tensor, *inputs: Tensor) -> tuple[Tensor, ...]:
-        from epfv2_zoo.bench.latency import _precomputed_features
-
-        with _precomputed_features(self.model, (features, pos)):
-            return super().forward(*inputs)
-
-
 def onnx_decoder_step(model, views: int = 4, height: int = 256, width: int = 320,
-                      threads: int = 1) -> tuple[Callable[[], object], float]:
-    """``(step, max_diff)``: ``step()`` is one onnxruntime call of ``model``'s decoder + heads KV step on the frame,
-    features and full cache of :func:`~epfv2_zoo.bench.decoder_step.steady_state_step`; ``max_diff`` is the largest
-    difference of its :data:`COMPARED` outputs to the eager step's (a graph that differs is not timed silently)."""
+                      threads: int = 1) -> tuple[Callable[[], object], Callable[[], object], float]:
+    """``(step, runtime_step, max_diff)``: ``step()`` is one bare onnxruntime call of ``model``'s decoder-mode export
+    on the frame, features and full cache of :func:`~epfv2_zoo.bench.decoder_step.steady_state_step`;
+    ``runtime_step()`` the same frame through ``OnnxTracker.step(features=...)`` (its input checks and state
+    handling included, the cache reset to the same full one each call); ``max_diff`` is the largest difference of
+    either's :data:`COMPARED` outputs to the eager step's (a graph that differs is not timed silently)."""
     from epfv2_zoo.bench.decoder_step import full_cache_state
     from epfv2_zoo.bench.latency import frame_inputs
     from epfv2_zoo.export.check import ort_session
-    from epfv2_zoo.export.onnx_export import DEFAULT_OPSET
+    from epfv2_zoo.export.onnx_export import export_onnx
+    from epfv2_zoo.export.wrappers import make_wrapper
+    from epfv2_zoo.runtime import OnnxTracker
 
     rig, clip, images, pose = frame_inputs(model, views, height, width)
-    wrapper = DecoderStepExport(model, rig).eval()
-    with torch.no_grad():  # not inference mode: the exporter traces these tensors
+    with tempfile.TemporaryDirectory() as tmp:
+        path = export_onnx(model, Path(tmp) / "decoder.onnx", "decoder", rig=rig).path
+        session = ort_session(path, threads=threads, spinning=False)  # both hold the graph in memory
+        tracker = OnnxTracker(path, threads=threads)
+    wrapper = make_wrapper(model, rig, "decoder")
+    with torch.no_grad():
         state = full_cache_state(model, clip)
-        features = model.encode(images[:, None])
-        want, _ = model.forward_step(images, clip.rig, pose, state, features=features)
-        flat = [*features, *wrapper.flat_inputs(images, pose, clip.rig, None, wrapper.state_to_tensors(state))]
-        names = ["features", "pos", *wrapper.input_names]
-        with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the tracer's and the legacy exporter's, as in export_onnx
-            path = Path(tmp) / "decoder_step.onnx"
-            torch.onnx.export(wrapper, tuple(flat), str(path), dynamo=False, opset_version=DEFAULT_OPSET,
-                              input_names=names, output_names=wrapper.output_names, do_constant_folding=True)
-            session = ort_session(path, threads=threads, spinning=False)  # holds the graph in memory
+        want, _ = model.forward_step(images, clip.rig, pose, state, features=model.encode(images[:, None]))
+        flat = wrapper.flat_inputs(images, pose, clip.rig, None, wrapper.state_to_tensors(state))
     taken = {i.name for i in session.get_inputs()}
-    if "images" in taken:  # the backbone is in the graph: it would time the whole frame, not the step
-        raise RuntimeError("the exported decoder step reads the images: model.encode was not replaced while tracing")
-    feeds = {n: x.numpy() for n, x in zip(names, flat) if n in taken}
+    feeds = {n: x.numpy() for n, x in zip(wrapper.input_names, flat) if n in taken}
+    full = {n: feeds[n] for n in tracker.state_names}
+    tracker.rig = {k: feeds[k] for k in tracker.rig}  # the frame's calibration (random_clip jitters the export rig's)
+
+    def runtime_step():
+        tracker.state = dict(full)
+        return tracker.step(features=feeds["features"], world_from_headset=feeds.get("world_from_headset"))
+
     got = dict(zip(wrapper.output_names, session.run(None, feeds)))
-    diff = max(float(abs(got[k] - getattr(want, k)[:, 0].numpy()).max()) for k in COMPARED if k in got)
-    return (lambda: session.run(None, feeds)), diff
+    stepped = runtime_step()
+    diff = max(float(abs(out[k] - getattr(want, k)[:, 0].numpy()).max())
+               for out in (got, stepped.__dict__) for k in COMPARED if out.get(k) is not None)
+    return (lambda: session.run(None, feeds)), runtime_step, diff

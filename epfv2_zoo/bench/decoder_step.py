@@ -16,7 +16,8 @@ Figures, all from one process:
 * per module (inclusive ``record_function`` scopes around the parts' calls) and per op (self CPU time) from
   ``torch.profiler`` over ``profiled`` further calls; profiler times carry its own per-op overhead, so read them as
   shares, and the wall time as the figure;
-* the same step compiled (``model.stream(rig, compile=True)``) and exported alone to ONNX, run by onnxruntime
+* the same step compiled (``model.stream(rig, compile=True)``) and as the decoder half of a split export
+  (``epfv2 export --mode decoder``) run by onnxruntime, bare and through ``OnnxTracker.step(features=...)``
   (:mod:`epfv2_zoo.bench.decoder_onnx`), timed round-robin with the eager one.
 
 Entry points: ``python benchmarks/decoder_step.py`` and :func:`run_profile`.
@@ -69,8 +70,9 @@ class StepProfile:
     compiled_ms_min: float | None = None
     compile_s: float | None = None  # its first call: tracing and code generation
     compiled_max_diff: float | None = None  # max difference to the eager step: joints, proposal (m), Cholesky
-    onnx_ms: float | None = None  # median wall time of the step exported alone, onnxruntime fp32 (bench.decoder_onnx)
+    onnx_ms: float | None = None  # median wall time of the decoder-mode export, bare onnxruntime fp32 (bench.decoder_onnx)
     onnx_ms_min: float | None = None
+    runtime_ms: float | None = None  # the same graph through OnnxTracker.step(features=...)
     onnx_max_diff: float | None = None  # the same comparison with the eager step
 
     @property
@@ -245,7 +247,7 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
                  onnx: bool = True) -> list[StepProfile]:
     """Wall time, FLOPs and the profiler's per-module and per-op tables of ``name``'s KV step; with ``baseline`` (a
     package name) the same for that package's code; with ``compiled`` the wall time of the compiled tracker's step
-    (:func:`compiled_steady_state_step`); with ``onnx`` that of the step exported alone and run by onnxruntime
+    (:func:`compiled_steady_state_step`); with ``onnx`` that of the decoder-mode export in onnxruntime
     (:func:`~epfv2_zoo.bench.decoder_onnx.onnx_decoder_step`). All steps are timed round-robin. Returns
     ``[this, baseline]``."""
     import torch
@@ -267,7 +269,8 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
                        for k in ("joints_headset", "proposal", "cholesky"))
     onnx_diff = None
     if onnx:
-        timed["onnx"], onnx_diff = onnx_decoder_step(built["epfv2_zoo"][0], threads=torch.get_num_threads())
+        timed["onnx"], timed["runtime"], onnx_diff = onnx_decoder_step(built["epfv2_zoo"][0],
+                                                                       threads=torch.get_num_threads())
     profiles = []
     # The eager steps run under inference_mode, the compiled tracker under the no_grad it compiled in (the grad mode
     # is one of its graph's guards).
@@ -296,6 +299,7 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
     if onnx:
         profiles[0].onnx_ms, profiles[0].onnx_ms_min = statistics.median(times["onnx"]), min(times["onnx"])
         profiles[0].onnx_max_diff = onnx_diff
+        profiles[0].runtime_ms = statistics.median(times["runtime"])
     return profiles
 
 
@@ -352,10 +356,11 @@ def format_report(report: DecoderStepReport) -> str:
                       f"{p.compiled_ms / p.flop_cost_ms:.1f}x its FLOP cost; first call {p.compile_s:.1f} s; "
                       f"joints, proposal and Cholesky factor differ from eager by at most {p.compiled_max_diff:.1e}"]),
                   *([] if p.onnx_ms is None else [
-                      f"  onnxruntime (the step exported alone, fp32): {p.onnx_ms:.2f} ms median (min "
+                      f"  onnxruntime (epfv2 export --mode decoder, fp32): {p.onnx_ms:.2f} ms median (min "
                       f"{p.onnx_ms_min:.2f}), {p.step_ms / p.onnx_ms:.2f}x faster than eager in this run, "
                       f"{p.onnx_ms / p.flop_cost_ms:.1f}x its FLOP cost; outputs differ from eager by at most "
-                      f"{p.onnx_max_diff:.1e}"]),
+                      f"{p.onnx_max_diff:.1e}; through OnnxTracker.step(features=...) {p.runtime_ms:.2f} ms "
+                      f"({p.runtime_ms - p.onnx_ms:+.2f} ms of input checks and state handling)"]),
                   f"  per module (profiler, inclusive; {p.profiled_ms:.2f} ms per profiled step):"]
         width = max(len(m.name) for m in p.modules)
         lines += [f"    {m.name:<{width}}  {m.ms:6.3f} ms  {100 * m.ms / p.profiled_ms:5.1f}%" for m in p.modules]
@@ -383,7 +388,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "see docs/results/decoder_step.md for making one with git archive)")
     parser.add_argument("--no-compile", action="store_true",
                         help="skip the compiled tracker's row (its first call compiles for about a minute per model)")
-    parser.add_argument("--no-onnx", action="store_true", help="skip the onnxruntime row (the step exported alone)")
+    parser.add_argument("--no-onnx", action="store_true", help="skip the onnxruntime row (the decoder-mode export)")
     parser.add_argument("--out", default=None, help="also write the report as JSON")
 
 

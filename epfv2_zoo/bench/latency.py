@@ -16,7 +16,7 @@ on this machine, median over ``repeats`` calls after ``warmup`` calls:
   recomputing the whole ``window``-frame clip for its last frame (what a cache-less model must do); the KV step's
   FLOPs, its FLOP cost at the GEMM peak, and its ``torch.profiler`` breakdown per module
   (:mod:`epfv2_zoo.bench.decoder_step`); the same KV step through ``model.stream(rig, compile=True)`` and exported
-  alone to ONNX, run by onnxruntime (:mod:`epfv2_zoo.bench.decoder_onnx`);
+  as the decoder half of a split export (``--mode decoder``), run by onnxruntime (:mod:`epfv2_zoo.bench.decoder_onnx`);
 * this machine's float32 GEMM peak (``torch.mm`` of square matrices) and the model's achieved GFLOP/s
   (FLOPs per frame from :func:`~epfv2_zoo.models.efficiency.flops_per_call`, multiply-add = 2) as a fraction of it.
 
@@ -93,7 +93,7 @@ class ModelLatency:
     decoder_breakdown: list = field(default_factory=list)  # [{"name", "ms", "share"}] from torch.profiler
     decoder_step_compiled_ms: float | None = None  # the same step through model.stream(rig, compile=True)
     compile_s: float | None = None  # that tracker's first call
-    decoder_step_onnx_ms: float | None = None  # the same step exported alone, onnxruntime fp32 (bench.decoder_onnx)
+    decoder_step_onnx_ms: float | None = None  # the same step, decoder-mode export in onnxruntime fp32 (bench.decoder_onnx)
     decoder_step_onnx_diff: float | None = None  # its outputs' max difference to the eager step (m)
 
 
@@ -224,7 +224,7 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
                 sessions["onnx_int8"] = ort_session(int8.path, threads=threads, spinning=False)
     onnx_step = onnx_diff = None
     if s.onnx:
-        onnx_step, onnx_diff = onnx_decoder_step(model, views, h, w, threads)
+        onnx_step, _, onnx_diff = onnx_decoder_step(model, views, h, w, threads)
     compiled_step = compile_s = None
     if s.compile:  # outside inference mode: the tracker compiles under its no_grad
         compiled_step, compile_s = compiled_steady_state_step(model, views, h, w)
@@ -385,8 +385,8 @@ def format_report(report: LatencyReport) -> str:
     onnx = ", ".join(f"{r.model} {r.decoder_step_onnx_diff:.1e}" for r in report.models
                      if r.decoder_step_onnx_diff is not None)
     lines += ["Decoder and heads alone per frame, eager, through model.stream(rig, compile=True) (inductor"
-              + (f"; its first call compiled for {compiled}" if compiled else "") + ") and exported alone to ONNX "
-              "(onnxruntime fp32, features as inputs" + (f"; outputs within {onnx} m of eager" if onnx else "")
+              + (f"; its first call compiled for {compiled}" if compiled else "") + ") and as the decoder "
+              "half of a split export (epfv2 export --mode decoder, onnxruntime fp32, features as inputs" + (f"; outputs within {onnx} m of eager" if onnx else "")
               + "); achieved GFLOP/s = FLOPs per "
               f"frame (multiply-add = 2) / latency (% of this machine's float32 GEMM peak, {peak:.1f} GFLOP/s, "
               "measured in this run).",
