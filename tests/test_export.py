@@ -183,3 +183,16 @@ def test_decoder_step_benchmark_times_the_decoder_export_bare_and_through_the_ru
     (p,) = profile_step("epfv2-tiny", peak_gflops=50.0, warmup=1, repeats=3, profiled=2, compiled=False)
     assert p.step_ms > 0 and p.onnx_ms > 0 and p.runtime_ms > 0
     assert p.onnx_max_diff < 1e-4  # both the bare session and OnnxTracker.step give the eager step's outputs
+
+
+def test_batched_streams_benchmark_times_every_batch_on_both_paths():
+    from epfv2_zoo.bench.batched_streams import format_report, run
+
+    report = run("epfv2-tiny", batches=(1, 3), repeats=2, warmup=1, log=lambda _: None)
+    assert [r.batch for r in report.rows] == [1, 3]
+    assert all(r.eager_ms > 0 and r.onnx_ms > 0 for r in report.rows)
+    assert report.rows[1].per_stream(report.rows[1].eager_ms) == report.rows[1].eager_ms / 3
+    text = format_report(report)
+    assert "per stream" in text and len(text.splitlines()) == 6
+    with pytest.raises(ValueError, match="batch sizes must be positive"):
+        run("epfv2-tiny", batches=(0,))

@@ -19,10 +19,11 @@ import torch
 COMPARED = ("joints_headset", "proposal", "cholesky")
 
 
-def onnx_decoder_step(model, views: int = 4, height: int = 256, width: int = 320,
-                      threads: int = 1) -> tuple[Callable[[], object], Callable[[], object], float]:
+def onnx_decoder_step(model, views: int = 4, height: int = 256, width: int = 320, threads: int = 1,
+                      batch: int = 1) -> tuple[Callable[[], object], Callable[[], object], float]:
     """``(step, runtime_step, max_diff)``: ``step()`` is one bare onnxruntime call of ``model``'s decoder-mode export
-    on the frame, features and full cache of :func:`~epfv2_zoo.bench.decoder_step.steady_state_step`;
+    on the frame, features and full cache of :func:`~epfv2_zoo.bench.decoder_step.steady_state_step` (``batch``
+    streams: the graph's batch axis is dynamic);
     ``runtime_step()`` the same frame through ``OnnxTracker.step(features=...)`` (its input checks and state
     handling included, the cache reset to the same full one each call); ``max_diff`` is the largest difference of
     either's :data:`COMPARED` outputs to the eager step's (a graph that differs is not timed silently)."""
@@ -33,11 +34,11 @@ def onnx_decoder_step(model, views: int = 4, height: int = 256, width: int = 320
     from epfv2_zoo.export.wrappers import make_wrapper
     from epfv2_zoo.runtime import OnnxTracker
 
-    rig, clip, images, pose = frame_inputs(model, views, height, width)
+    rig, clip, images, pose = frame_inputs(model, views, height, width, batch)
     with tempfile.TemporaryDirectory() as tmp:
         path = export_onnx(model, Path(tmp) / "decoder.onnx", "decoder", rig=rig).path
         session = ort_session(path, threads=threads, spinning=False)  # both hold the graph in memory
-        tracker = OnnxTracker(path, threads=threads)
+        tracker = OnnxTracker(path, threads=threads, batch_size=batch)
     wrapper = make_wrapper(model, rig, "decoder")
     with torch.no_grad():
         state = full_cache_state(model, clip)

@@ -134,18 +134,20 @@ def full_cache_state(model, clip, **step_kwargs):
     :func:`~epfv2_zoo.bench.latency.frame_inputs`): a full KV cache, the steady state of a running tracker.
     ``step_kwargs`` go to every ``forward_step`` (a tracker's ``projector``). Call under no_grad or inference mode."""
     needs_pose = model.query.needs_headset_pose
-    state = model.init_stream_state(1)
+    state = model.init_stream_state(clip.images.shape[0])
     for t in range(model.cfg.decoder.window - 1):
         images, pose = clip.frame(t)
         _, state = model.forward_step(images, clip.rig, pose if needs_pose else None, state, **step_kwargs)
     return state
 
 
-def steady_state_step(name: str, views: int = 4, height: int = 256, width: int = 320, package: str = "epfv2_zoo"):
-    """``(model, step)``: ``step()`` runs one decoder + heads KV step of ``name`` with a full cache (backbone
-    features precomputed) and the rig's projector built once, as ``model.stream()``'s tracker does. Call it under
-    ``torch.inference_mode``. ``package``: the importable name of the zoo to build it with (``--baseline``: an
-    older copy of the package, renamed, profiled side by side in the same process; it has no projector)."""
+def steady_state_step(name: str, views: int = 4, height: int = 256, width: int = 320, package: str = "epfv2_zoo",
+                      batch: int = 1):
+    """``(model, step)``: ``step()`` runs one decoder + heads KV step of ``name`` for ``batch`` streams with a full
+    cache (backbone features precomputed) and the rig's projector built once, as ``model.stream()``'s tracker does.
+    Call it under ``torch.inference_mode``. ``package``: the importable name of the zoo to build it with
+    (``--baseline``: an older copy of the package, renamed, profiled side by side in the same process; it has no
+    projector)."""
     import importlib
 
     import torch
@@ -165,7 +167,7 @@ def steady_state_step(name: str, views: int = 4, height: int = 256, width: int =
 
     torch.manual_seed(0)  # the same random weights for every package
     model, views, (h, w) = _build(name, LatencySettings(models=(name,), views=views, height=height, width=width))
-    _, clip, images, pose = frame_inputs(model, views, h, w)  # plain tensors and a RigBatch: any package reads them
+    _, clip, images, pose = frame_inputs(model, views, h, w, batch)  # plain tensors, a RigBatch: any package reads them
     with torch.inference_mode():
         extra = {} if ViewProjector is None else {"projector": ViewProjector(clip.rig)}
         state = full_cache_state(model, clip, **extra)
@@ -272,19 +274,7 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
         timed["onnx"], timed["runtime"], onnx_diff = onnx_decoder_step(built["epfv2_zoo"][0],
                                                                        threads=torch.get_num_threads())
     profiles = []
-    # The eager steps run under inference_mode, the compiled tracker under the no_grad it compiled in (the grad mode
-    # is one of its graph's guards).
-    times: dict[str, list[float]] = {k: [] for k in timed}
-    for _ in range(warmup):
-        for key, step in timed.items():
-            with _grad_mode(key):
-                step()
-    for _ in range(repeats):
-        for key, step in timed.items():
-            with _grad_mode(key):
-                t0 = time.perf_counter()
-                step()
-                times[key].append((time.perf_counter() - t0) * 1e3)
+    times = round_robin(timed, warmup, repeats)
     with torch.inference_mode():
         for key, (model, step) in built.items():
             modules, ops, ops_per_step, profiled_ms = module_breakdown(model, step, profiled, top_ops)
@@ -307,6 +297,24 @@ def _grad_mode(key: str):
     import torch
 
     return torch.no_grad() if key == "compiled" else torch.inference_mode()
+
+
+def round_robin(timed: dict[str, Callable[[], object]], warmup: int, repeats: int) -> dict[str, list[float]]:
+    """Wall times (ms) of every callable, called in turn ``repeats`` times after ``warmup`` rounds, so load that
+    comes and goes on the machine hits them alike. The eager steps run under inference_mode, the compiled tracker
+    (key ``"compiled"``) under the no_grad it compiled in (the grad mode is one of its graph's guards)."""
+    times: dict[str, list[float]] = {k: [] for k in timed}
+    for _ in range(warmup):
+        for key, step in timed.items():
+            with _grad_mode(key):
+                step()
+    for _ in range(repeats):
+        for key, step in timed.items():
+            with _grad_mode(key):
+                t0 = time.perf_counter()
+                step()
+                times[key].append((time.perf_counter() - t0) * 1e3)
+    return times
 
 
 @dataclass

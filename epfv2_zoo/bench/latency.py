@@ -179,14 +179,14 @@ def _build(name: str, s: LatencySettings):
     return create_model(name, **overrides).eval(), views, size
 
 
-def frame_inputs(model, views: int, h: int, w: int):
-    """``(rig, clip, images, pose)``: the export rig, a ``window``-frame synthetic clip, its last frame's images
-    ``(1, V, C, H, W)`` and headset pose ``(1, 4, 4)`` (None for models without a headset query)."""
+def frame_inputs(model, views: int, h: int, w: int, batch: int = 1):
+    """``(rig, clip, images, pose)``: the export rig, a ``window``-frame synthetic clip of ``batch`` streams, its last
+    frame's images ``(B, V, C, H, W)`` and headset pose ``(B, 4, 4)`` (None for models without a headset query)."""
     from epfv2_zoo.export.inputs import default_export_rig, synthetic_clip
 
     window = model.cfg.decoder.window
     rig = default_export_rig(views, h, w, model.cfg.backbone.in_chans)
-    clip = synthetic_clip(rig, 1, window, h, w)
+    clip = synthetic_clip(rig, batch, window, h, w)
     images, pose = clip.frame(window - 1)
     return rig, clip, images, pose if model.query.needs_headset_pose else None
 
