@@ -5,7 +5,8 @@ server or a multi-user headset that steps B streams in one call (``model.stream(
 ``OnnxTracker(path, batch_size=B)``) shares that fixed cost among them. Here the steady-state step (full KV caches,
 the backbone's features given, 4 views of 256x320, random weights) is timed at every batch size, eager and as the
 decoder-mode export in onnxruntime, all timed round-robin in one process; the figure is the time per stream,
-and its ratio to batch 1 of the same path.
+and its ratio to batch 1 of the same path. With the default batches (1 to 16) the run takes about 8 minutes on 2 AVX2
+cores, most of it filling the caches through the backbone.
 
 Entry points: ``python benchmarks/batched_streams.py`` and :func:`run`.
 """
