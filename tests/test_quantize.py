@@ -70,3 +70,12 @@ def test_export_cli_writes_the_int8_file(tmp_path):
     assert main(["export", "epfv2-small-synth", "--out", str(out), "--mode", "stream", "--no-check",
                  "--quantize", "int8"]) == 0
     assert (tmp_path / "small_int8.onnx").is_file()
+
+
+def test_bench_quantization_times_the_split_deployment_beside_the_stream_file():
+    from epfv2_zoo.bench.quantization import run
+
+    report = run(("epfv2-tiny",), (1,), accuracy=False, log=lambda _: None)
+    (row,) = report.latency
+    assert row.fp32_ms > 0 and row.int8_ms > 0 and row.split_ms > 0
+    assert "split speed-up" in report.table()

@@ -1,5 +1,6 @@
 """int8 against float32 onnxruntime, side by side in one run: per-frame latency (1 and 2 threads) of the stream-mode
-graph per model, and the accuracy change of the bundled weights on the synthetic test split.
+graph per model, and the accuracy change of the bundled weights on the synthetic test split; beside them the split
+deployment with only the backbone in int8 (``--mode encoder --quantize int8`` beside the float ``--mode decoder``).
 
 Latency: ``OnnxTracker.step`` (the torch-free runtime, so its small overhead is included) on fixed random frames,
 median of ``repeats`` after ``warmup`` steps, per model and thread count; models with random weights at the paper's
@@ -32,6 +33,7 @@ class LatencyRow:
     threads: int
     fp32_ms: float
     int8_ms: float
+    split_ms: float | None = None  # int8 encoder beside the float32 decoder, through OnnxTracker(decoder, encoder=)
 
     @property
     def speedup(self) -> float:
@@ -42,8 +44,10 @@ class LatencyRow:
 class QuantizationReport:
     cpu: str
     latency: list[LatencyRow] = field(default_factory=list)
-    accuracy: dict[str, dict[str, float]] = field(default_factory=dict)  # "fp32" / "int8" -> metrics (cm)
+    #: "fp32" / "int8" / "split" (int8 encoder, float32 decoder) -> metrics (cm)
+    accuracy: dict[str, dict[str, float]] = field(default_factory=dict)
     max_abs_diff_m: float = float("nan")
+    split_max_abs_diff_m: float = float("nan")
     keep_float: tuple[str, ...] = DEFAULT_KEEP_FLOAT
     #: ``OnnxTracker.step`` against the bare ``InferenceSession.run`` on prepared feeds (the bundled fp32 model, 1
     #: thread): what the torch-free runtime adds per frame (input checks, state feed-back).
@@ -52,19 +56,26 @@ class QuantizationReport:
 
     def table(self) -> str:
         lines = [self.cpu, "", "Per-frame latency, stream mode, batch 1, onnxruntime (median):",
-                 f"{'model':<14}{'threads':>8}{'fp32 ms':>10}{'int8 ms':>10}{'int8 speed-up':>15}"]
+                 f"{'model':<14}{'threads':>8}{'fp32 ms':>10}{'int8 ms':>10}{'int8 speed-up':>15}"
+                 f"{'split ms':>10}{'split speed-up':>16}"]
         lines += [f"{r.model:<14}{r.threads:>8}{r.fp32_ms:>10.1f}{r.int8_ms:>10.1f}{r.speedup:>14.2f}x"
+                  + ("" if r.split_ms is None else f"{r.split_ms:>10.1f}{r.fp32_ms / r.split_ms:>15.2f}x")
                   for r in self.latency]
+        lines.append("(split: the int8 encoder beside the float32 decoder, OnnxTracker(decoder, encoder=...))")
         if self.accuracy:
             keys = ["mpjpe", "mpjve", "pa_mpjpe"] + sorted(k for k in self.accuracy["fp32"] if k.startswith("mpjpe/"))
             lines += ["", f"Accuracy of {BUNDLED} on its synthetic test split, streamed (cm; "
-                          f"kept float32: {', '.join(self.keep_float) or 'nothing'}):",
-                      f"{'':<6}" + "".join(f"{k.replace('mpjpe/', ''):>11}" for k in keys)]
+                          f"kept float32: {', '.join(self.keep_float) or 'nothing'}; split: int8 encoder only):",
+                      f"{'':<13}" + "".join(f"{k.replace('mpjpe/', ''):>11}" for k in keys)]
             for name, values in self.accuracy.items():
-                lines.append(f"{name:<6}" + "".join(f"{values[k]:>11.2f}" for k in keys))
-            lines.append(f"{'change':<6}" + "".join(f"{self.accuracy['int8'][k] - self.accuracy['fp32'][k]:>+11.2f}"
-                                                  for k in keys))
-            lines.append(f"max abs difference of the int8 joints to the fp32 ones: {100 * self.max_abs_diff_m:.2f} cm")
+                lines.append(f"{name:<13}" + "".join(f"{values[k]:>11.2f}" for k in keys))
+            for name in self.accuracy:
+                if name != "fp32":
+                    lines.append(f"{name + ' change':<13}" + "".join(
+                        f"{self.accuracy[name][k] - self.accuracy['fp32'][k]:>+11.2f}" for k in keys))
+            lines.append(f"max abs difference of the int8 joints to the fp32 ones: {100 * self.max_abs_diff_m:.2f} cm"
+                         + ("" if self.split_max_abs_diff_m != self.split_max_abs_diff_m else
+                            f" (split: {100 * self.split_max_abs_diff_m:.2f} cm)"))
         if self.runtime_ms == self.runtime_ms:
             lines += ["", f"torch-free runtime, {BUNDLED} fp32, 1 thread: OnnxTracker.step {self.runtime_ms:.2f} ms, "
                           f"bare InferenceSession.run {self.session_ms:.2f} ms: overhead "
@@ -82,11 +93,25 @@ def _int8_pair(model, folder: Path, keep_float, calibration_sequences: int) -> t
     return fp32, int8
 
 
-def step_latency_ms(path: Path, threads: int, warmup: int = 3, repeats: int = 10) -> float:
-    """Median ``OnnxTracker.step`` time (ms) on fixed random frames."""
+def _split_int8(model, folder: Path, calibration_sequences: int) -> tuple[Path, Path]:
+    """``(decoder, int8 encoder)``: the split export with only the backbone quantised."""
+    from epfv2_zoo.export.onnx_export import export_onnx
+    from epfv2_zoo.export.quantize import calibration_feeds, quantize_export, synthetic_calibration
+
+    name = model.cfg.name
+    encoder = export_onnx(model, folder / f"{name}_encoder.onnx", "encoder").path
+    decoder = export_onnx(model, folder / f"{name}_decoder.onnx", "decoder").path
+    feeds = calibration_feeds(encoder, synthetic_calibration(model, sequences=calibration_sequences))
+    return decoder, quantize_export(encoder, folder / f"{name}_encoder_int8.onnx", feeds).path
+
+
+def step_latency_ms(path: Path, threads: int, warmup: int = 3, repeats: int = 10,
+                    encoder: Path | None = None) -> float:
+    """Median ``OnnxTracker.step`` time (ms) on fixed random frames (``encoder``: ``path`` is a split export's
+    decoder and this its encoder)."""
     from epfv2_zoo.runtime import OnnxTracker
 
-    tracker = OnnxTracker(path, threads=threads)
+    tracker = OnnxTracker(path, threads=threads, encoder=encoder)
     images = np.random.default_rng(0).random(tracker.image_shape, dtype=np.float32)
     pose = np.eye(4, dtype=np.float32)
     for _ in range(warmup):
@@ -160,9 +185,12 @@ def run(models: tuple[str, ...] = ("epfv2-mnv4s", "epfv2-r18"), threads: tuple[i
         for name in models:
             log(f"[quantization] {name}: export, calibrate, quantise ...")
             torch.manual_seed(0)
-            fp32, int8 = _int8_pair(create_model(name).eval(), folder, keep_float, calibration_sequences)
+            model = create_model(name).eval()
+            fp32, int8 = _int8_pair(model, folder, keep_float, calibration_sequences)
+            decoder, encoder = _split_int8(model, folder, calibration_sequences)
             for n in threads:
-                report.latency.append(LatencyRow(name, n, step_latency_ms(fp32, n), step_latency_ms(int8, n)))
+                report.latency.append(LatencyRow(name, n, step_latency_ms(fp32, n), step_latency_ms(int8, n),
+                                                 step_latency_ms(decoder, n, encoder=encoder)))
         if accuracy:
             log(f"[quantization] {BUNDLED}: accuracy on its synthetic test split ...")
             model = load(BUNDLED)
@@ -170,8 +198,11 @@ def run(models: tuple[str, ...] = ("epfv2-mnv4s", "epfv2-r18"), threads: tuple[i
             data_cfg, _ = synthetic_config_of_recipe(model.hub_info.config.training.recipe)
             ref, ref_joints = streamed_metrics(fp32, data_cfg, model.skeleton)
             q, q_joints = streamed_metrics(int8, data_cfg, model.skeleton)
-            report.accuracy = {"fp32": ref, "int8": q}
+            decoder, encoder = _split_int8(model, folder, calibration_sequences)
+            split, split_joints = streamed_metrics(decoder, data_cfg, model.skeleton, encoder=encoder)
+            report.accuracy = {"fp32": ref, "int8": q, "split": split}
             report.max_abs_diff_m = float(np.abs(q_joints - ref_joints).max())
+            report.split_max_abs_diff_m = float(np.abs(split_joints - ref_joints).max())
             report.runtime_ms = step_latency_ms(fp32, 1, repeats=20)
             report.session_ms = session_latency_ms(fp32, 1)
     torch.set_num_threads(before)
