@@ -129,7 +129,7 @@ def test_split_export_is_the_stream_step_cut_at_the_features(tiny, tmp_path):
 
 
 def test_split_export_refuses_what_it_cannot_split(tiny, tmp_path):
-    from epfv2_zoo.export.quantize import calibration_feeds
+    from epfv2_zoo.export.quantize import calibration_feeds, quantize_export
 
     baseline = create_model("epfv1-small").eval()
     for mode in ("encoder", "decoder"):
@@ -140,12 +140,30 @@ def test_split_export_refuses_what_it_cannot_split(tiny, tmp_path):
     decoder = export_onnx(tiny, tmp_path / "decoder.onnx", "decoder")
     with pytest.raises(ValueError, match="not quantised"):
         calibration_feeds(decoder.path, [])
+    with pytest.raises(ValueError, match="not quantised"):  # hand-made feeds as well
+        quantize_export(decoder.path, tmp_path / "d_int8.onnx", [{}])
+    encoder = export_onnx(tiny, tmp_path / "encoder.onnx", "encoder")
+    with pytest.raises(ValueError, match="images must be"):  # calibration frames of another size
+        calibration_feeds(encoder.path, [(np.zeros((2, 2, 1, 32, 40), np.float32), np.zeros((2, 4, 4)))])
     with pytest.raises(ValueError, match=r"images=None only with features= and validate=False"):
         tiny.forward_step(None, None, None, tiny.init_stream_state(1))
     # the CLI refuses before it exports
     assert main(["export", "epfv2-tiny", "--out", str(tmp_path / "d.onnx"), "--mode", "decoder", "--random-weights",
                  "--quantize", "int8"]) == 2
     assert not (tmp_path / "d.onnx").exists()
+
+
+def test_cli_split_export_pairs_up_with_random_weights(tmp_path):
+    """Two calls with --random-weights build the same weights, so their encoder (here int8) and decoder pair up."""
+    from epfv2_zoo.runtime import OnnxTracker
+
+    common = ["--random-weights", "--no-check"]
+    assert main(["export", "epfv2-tiny", "--out", str(tmp_path / "enc.onnx"), "--mode", "encoder", "--quantize",
+                 "int8", *common]) == 0
+    assert main(["export", "epfv2-tiny", "--out", str(tmp_path / "dec.onnx"), "--mode", "decoder", *common]) == 0
+    tracker = OnnxTracker(tmp_path / "dec.onnx", encoder=tmp_path / "enc_int8.onnx")
+    out = tracker.step(np.full((2, 1, 64, 80), 0.5, np.float32), np.eye(4))
+    assert out.joints_headset.shape == (1, 26, 3) and np.isfinite(out.joints_headset).all()
 
 
 def test_cli_export_with_random_weights(tmp_path, capsys):
@@ -173,7 +191,7 @@ def test_cli_bench_latency_quick(tmp_path, capsys):
     assert row["onnx_int8_ms"] > 0 and row["runtime_step_ms"] > 0 and row["session_run_ms"] > 0
     assert row["decoder_step_flops"] > 0 and {"validation", "query"} <= {b["name"] for b in row["decoder_breakdown"]}
     assert "int8 (ours, QDQ)" in text and "OnnxTracker.step" in text and result["cpu_features"] in text
-    # the decoder step exported alone (features as inputs) gives the eager step's outputs, timed beside it
+    # the decoder step as the decoder-mode export (features as inputs) gives the eager step's outputs, timed beside it
     assert row["decoder_step_onnx_ms"] > 0 and row["decoder_step_onnx_diff"] < 1e-4 and "KV step, onnxruntime" in text
 
 

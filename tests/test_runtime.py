@@ -123,6 +123,17 @@ def test_split_runtime_refuses_what_does_not_fit(exported, tmp_path):
     with pytest.raises(ValueError, match="not an epfv2 encoder export"):
         OnnxEncoder(stream)
     assert decoder.frames_seen == 0  # no refused frame moved the state
+    with pytest.raises(ValueError, match="same batch_size"):
+        OnnxTracker(root / "small_decoder.onnx", encoder=encoder, batch_size=2)
+    with pytest.raises(ValueError, match="pass this frame's images"):
+        OnnxTracker(stream).step(world_from_headset=pose)
+    # several streams: each row of a batch-3 step is what one stream alone gives
+    three = OnnxTracker(root / "small_decoder.onnx", encoder=root / "small_encoder.onnx", batch_size=3)
+    frames = np.stack([images, images * 0.5, images * 0.25])
+    batched = three.step(frames, np.stack([pose] * 3)).joints_headset
+    alone = OnnxTracker(root / "small_decoder.onnx", encoder=encoder).step(frames[1], pose).joints_headset
+    assert batched.shape == (3, 26, 3) and np.abs(batched[1] - alone[0]).max() <= 1e-5
+    assert np.abs(batched[0] - batched[2]).max() > 1e-4
     # an encoder of other weights (same architecture, so the features fit) is refused by the fingerprint
     other = export_onnx(create_model("epfv2-small").eval(), tmp_path / "other_encoder.onnx", "encoder",
                         rig=model.default_rig).path

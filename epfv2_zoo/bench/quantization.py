@@ -61,7 +61,8 @@ class QuantizationReport:
         lines += [f"{r.model:<14}{r.threads:>8}{r.fp32_ms:>10.1f}{r.int8_ms:>10.1f}{r.speedup:>14.2f}x"
                   + ("" if r.split_ms is None else f"{r.split_ms:>10.1f}{r.fp32_ms / r.split_ms:>15.2f}x")
                   for r in self.latency]
-        lines.append("(split: the int8 encoder beside the float32 decoder, OnnxTracker(decoder, encoder=...))")
+        if any(r.split_ms is not None for r in self.latency):
+            lines.append("(split: the int8 encoder beside the float32 decoder, OnnxTracker(decoder, encoder=...))")
         if self.accuracy:
             keys = ["mpjpe", "mpjve", "pa_mpjpe"] + sorted(k for k in self.accuracy["fp32"] if k.startswith("mpjpe/"))
             lines += ["", f"Accuracy of {BUNDLED} on its synthetic test split, streamed (cm; "

@@ -65,8 +65,11 @@ def _load_model(args: argparse.Namespace):
     if args.random_weights:
         from epfv2_zoo.models.registry import create_model
 
+        import torch
+
         print(f"WARNING: {args.name_or_path}: random weights (--random-weights); the exported model is untrained",
               file=sys.stderr)
+        torch.manual_seed(0)  # the same weights on every call: an --mode encoder and a --mode decoder file pair up
         return create_model(args.name_or_path, **_overrides(args))
     try:
         from epfv2_zoo.hub.load import load
@@ -91,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
                            frames=args.frames, opset=args.opset, rig=rig)
     print(f"wrote {exported.path} ({exported.mode} mode, opset {exported.opset}): {exported.views} views of "
           f"{exported.height}x{exported.width}" + (f", {exported.frames} frames" if exported.mode == "clip" else "")
-          + f"; camera models per view {list(exported.view_models)}; dynamic batch")
+          + ("" if exported.mode == "encoder" else f"; camera models per view {list(exported.view_models)}")
+          + "; dynamic batch")
     print("  inputs:  " + ", ".join(exported.input_names))
     print("  outputs: " + ", ".join(exported.output_names))
     passed = True

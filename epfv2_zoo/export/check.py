@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from epfv2_zoo.export import PER_FRAME
 from epfv2_zoo.export.inputs import ClipInputs, random_clip, synthetic_clip
 from epfv2_zoo.export.onnx_export import ExportedModel, default_subject
 from epfv2_zoo.export.wrappers import StreamExportWrapper, make_wrapper
@@ -150,7 +151,7 @@ def check_export(model: EPFv2, exported: ExportedModel, *, batch_size: int = 2, 
     try:
         wrapper = make_wrapper(model, exported.rig, exported.mode)
         session = ort_session(exported.path, threads=threads)
-        per_frame = exported.mode != "clip"
+        per_frame = exported.mode in PER_FRAME
         t = (frames or model.cfg.decoder.window + 4) if per_frame else exported.frames
         args = (exported.rig, batch_size, t, exported.height, exported.width)
         clips = {"random": random_clip(*args, seed=seed), "synthetic": synthetic_clip(*args, seed=seed + 1)}

@@ -53,9 +53,15 @@ def calibration_feeds(fp32_path: str | Path, sequences: Iterable[tuple[np.ndarra
     mode = meta.get("epfv2.mode")
     check_quantizable(mode)
     if mode == "encoder":
+        from epfv2_zoo.runtime import check_images
+
+        shape = (1, *(int(d) for d in session.get_inputs()[0].shape[1:]))
         for images, _ in sequences:
-            feeds += [{"images": images[t][None].astype(np.float32)} for t in range(images.shape[0])]
-        return feeds[:max_feeds]
+            for t in range(images.shape[0]):
+                feeds.append({"images": check_images(images[t], shape)})
+                if len(feeds) >= max_feeds:
+                    return feeds
+        return feeds
     if mode == "stream":
         tracker = OnnxTracker(fp32_path)
         for images, poses in sequences:
@@ -121,6 +127,7 @@ def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence
         raise ValueError("quantisation needs calibration frames: none were given")
     fp32_path, out_path = Path(fp32_path), Path(out_path)
     source = onnx.load(str(fp32_path))
+    check_quantizable({p.key: p.value for p in source.metadata_props}.get("epfv2.mode"))
     node_names = {n.name for n in source.graph.node}
     op_types = {n.op_type for n in source.graph.node}
     if keep_float is None:

@@ -9,7 +9,8 @@ needs the stream-mode step (:class:`~epfv2_zoo.export.wrappers.StreamExportWrapp
   (headset pose, rig tensors, state) -> its outputs (this frame's pose and ``next_<state>``). The image positional
   encoding Psi ``(L, C)`` depends only on the feature map's size, so it is a constant of the graph.
 
-Encoder then decoder computes exactly the stream-mode step (``tests/test_export_split.py``). Only EPFv2 splits: a
+Encoder then decoder gives the stream-mode step's outputs to 1e-4 (``tests/test_export.py``; without torch,
+``tests/test_runtime.py``). Only EPFv2 splits: a
 Table 1 baseline runs its own encoder inside its step (its ``forward_step`` takes no ``features``).
 """
 

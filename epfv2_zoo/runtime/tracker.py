@@ -38,12 +38,16 @@ def _metadata(session: Any) -> dict[str, str]:
     return dict(session.get_modelmeta().custom_metadata_map)
 
 
-def _session(path: Path, threads: int | None, providers: list[str] | None) -> Any:
+def _session(path: Path, threads: int | None, providers: list[str] | None, spinning: bool = True) -> Any:
+    """A session; ``spinning=False`` stops its idle intra-op threads from busy-waiting, which a second session run
+    right after it (a split export's encoder then decoder) would otherwise compete with for the cores."""
     import onnxruntime as ort
 
     options = ort.SessionOptions()
     if threads is not None:
         options.intra_op_num_threads = int(threads)
+    if not spinning:
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     return ort.InferenceSession(str(path), options, providers=providers or ["CPUExecutionProvider"])
 
 
@@ -76,12 +80,14 @@ class OnnxEncoder:
     Args:
         path: the encoder ``.onnx`` file (float32 or int8); threads, providers: as :class:`OnnxTracker`'s.
         batch_size: frames encoded per call.
+        spinning: let onnxruntime's idle threads busy-wait between calls (False when another session runs in
+            between on the same cores: :class:`OnnxTracker` builds its ``encoder=`` path so).
     """
 
     def __init__(self, path: str | Path, *, batch_size: int = 1, threads: int | None = None,
-                 providers: list[str] | None = None) -> None:
+                 providers: list[str] | None = None, spinning: bool = True) -> None:
         self.path = Path(path)
-        self.session = _session(self.path, threads, providers)
+        self.session = _session(self.path, threads, providers, spinning)
         self.metadata = _metadata(self.session)
         if self.metadata.get("epfv2.mode") != "encoder":
             raise ValueError(f"{self.path} is not an epfv2 encoder export (mode {self.metadata.get('epfv2.mode')!r}):"
@@ -149,12 +155,15 @@ class OnnxTracker:
                  encoder: str | Path | OnnxEncoder | None = None, batch_size: int = 1, threads: int | None = None,
                  providers: list[str] | None = None) -> None:
         self.path = Path(path)
-        self.session = _session(self.path, threads, providers)
+        # two sessions in turn on the same cores: neither busy-waits between its calls
+        self.session = _session(self.path, threads, providers, spinning=encoder is None)
         meta = _metadata(self.session)
         self.mode = meta.get("epfv2.mode")
         if self.mode not in ("stream", "decoder"):
+            hint = (" (an encoder file goes to OnnxTracker(DECODER, encoder=...) or OnnxEncoder)"
+                    if self.mode == "encoder" else "")
             raise ValueError(f"{self.path} is not a stream-mode epfv2 export (mode {self.mode!r}): "
-                             "export it with `epfv2 export NAME --mode stream` (or --mode decoder)")
+                             f"export it with `epfv2 export NAME --mode stream` (or --mode decoder){hint}")
         self.state_pairs: dict[str, str] = json.loads(meta["epfv2.state_pairs"])
         self.view_models: list[str] = json.loads(meta["epfv2.view_models"])
         self.inputs = {i.name: i for i in self.session.get_inputs()}
@@ -202,12 +211,16 @@ class OnnxTracker:
                  providers: list[str] | None) -> OnnxEncoder:
         """The encoder, checked to be of this decoder's weights and to give the features it takes."""
         if not isinstance(encoder, OnnxEncoder):
-            encoder = OnnxEncoder(encoder, batch_size=self.batch_size, threads=threads, providers=providers)
+            encoder = OnnxEncoder(encoder, batch_size=self.batch_size, threads=threads, providers=providers,
+                                  spinning=False)
         if encoder.metadata.get("epfv2.weights") != meta.get("epfv2.weights"):
             raise ValueError(f"{encoder.path} and {self.path} were exported from different weights "
                              f"({encoder.metadata.get('epfv2.model')!r} {encoder.metadata.get('epfv2.weights')}, "
                              f"{meta.get('epfv2.model')!r} {meta.get('epfv2.weights')}): export both from one model")
-        if (self.batch_size, *encoder.feature_shape) != self.feature_shape or encoder.batch_size != self.batch_size:
+        if encoder.batch_size != self.batch_size:
+            raise ValueError(f"the encoder encodes batches of {encoder.batch_size} frames, the tracker steps "
+                             f"batch_size={self.batch_size} streams: build both with the same batch_size")
+        if (self.batch_size, *encoder.feature_shape) != self.feature_shape:
             raise ValueError(f"{encoder.path} gives features {(encoder.batch_size, *encoder.feature_shape)}, "
                              f"{self.path} takes {self.feature_shape}")
         return encoder
@@ -225,6 +238,8 @@ class OnnxTracker:
             if features is not None:
                 raise ValueError(f"{self.path} runs its own backbone (stream mode) and takes no features=: pass the "
                                  "images (a decoder-mode export takes features)")
+            if images is None:
+                raise ValueError("pass this frame's images: step(images, world_from_headset)")
             return "images", check_images(images, self.image_shape)
         if (images is None) == (features is None):
             raise ValueError("a decoder-mode file takes this frame's features= (or images, with an encoder): pass "
@@ -244,8 +259,8 @@ class OnnxTracker:
         """Consume one frame: ``images (V, C, H, W)`` or ``(B, V, C, H, W)`` in [0, 1] (a decoder-mode file:
         ``features (V, L, C)`` or ``(B, V, L, C)``, the encoder's output, or images with ``encoder=``),
         ``world_from_headset (4, 4)`` or ``(B, 4, 4)`` (m); returns its pose."""
+        pose = self._pose(world_from_headset)  # before the frame: a bad pose costs no encoder call
         name, frame = self._frame_input(images, features)
-        pose = self._pose(world_from_headset)
         feed = {name: frame, **self.rig, **self.state}
         if self.needs_pose:
             feed["world_from_headset"] = pose
