@@ -54,7 +54,8 @@ def test_int8_encoder_beside_the_float_decoder_costs_at_most_0_3_cm(pair, tmp_pa
     model, fp32, _ = pair
     encoder = export_onnx(model, tmp_path / "encoder.onnx", "encoder").path
     decoder = export_onnx(model, tmp_path / "decoder.onnx", "decoder").path
-    int8 = quantize_export(encoder, tmp_path / "encoder_int8.onnx", calibration_feeds(encoder, synthetic_calibration(model)))
+    feeds = calibration_feeds(encoder, synthetic_calibration(model))
+    int8 = quantize_export(encoder, tmp_path / "encoder_int8.onnx", feeds)
     assert int8.kept_float == () and int8.calibration_feeds == 64  # the backbone has no MatMul to keep in float
     graph = onnx.load(str(int8.path))
     assert any(n.op_type == "DequantizeLinear" and "conv" in n.name.lower() for n in graph.graph.node)

@@ -70,7 +70,7 @@ class StepProfile:
     compiled_ms_min: float | None = None
     compile_s: float | None = None  # its first call: tracing and code generation
     compiled_max_diff: float | None = None  # max difference to the eager step: joints, proposal (m), Cholesky
-    onnx_ms: float | None = None  # median wall time of the decoder-mode export, bare onnxruntime fp32 (bench.decoder_onnx)
+    onnx_ms: float | None = None  # median wall time of the decoder-mode export, bare onnxruntime fp32
     onnx_ms_min: float | None = None
     runtime_ms: float | None = None  # the same graph through OnnxTracker.step(features=...)
     onnx_max_diff: float | None = None  # the same comparison with the eager step

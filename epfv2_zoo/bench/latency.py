@@ -93,7 +93,7 @@ class ModelLatency:
     decoder_breakdown: list = field(default_factory=list)  # [{"name", "ms", "share"}] from torch.profiler
     decoder_step_compiled_ms: float | None = None  # the same step through model.stream(rig, compile=True)
     compile_s: float | None = None  # that tracker's first call
-    decoder_step_onnx_ms: float | None = None  # the same step, decoder-mode export in onnxruntime fp32 (bench.decoder_onnx)
+    decoder_step_onnx_ms: float | None = None  # the same step, decoder-mode export, onnxruntime fp32
     decoder_step_onnx_diff: float | None = None  # its outputs' max difference to the eager step (m)
 
 

@@ -10,7 +10,8 @@ Cases, each at a batch size other than the export's (so the dynamic batch axis i
 In stream mode each case is a sequence longer than the temporal window, the graph's ``next_*`` state outputs fed
 back as inputs every frame, and every output (pose and state) compared on every frame. A decoder graph
 (:mod:`epfv2_zoo.export.split`) is checked the same way, fed ``model.encode``'s features of each frame against the
-eager step on the images; an encoder graph's features are compared with ``model.encode`` on every frame. Differences are max
+eager step on the images; an encoder graph's features are compared with ``model.encode`` on every frame.
+Differences are max
 absolute differences (m for joints; booleans compared as 0/1).
 """
 

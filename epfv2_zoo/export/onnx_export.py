@@ -3,8 +3,9 @@ or as the stream step split at the backbone's features (encoder and decoder, :mo
 
 The graph's inputs and outputs are those of :mod:`epfv2_zoo.export.wrappers` (flat tensors; the camera model of
 every view baked in). Only the batch axis is dynamic. The file carries its contract as ONNX metadata
-(``metadata_props``): ``epfv2.mode``, ``epfv2.model``, ``epfv2.weights`` (:func:`weights_fingerprint`), ``epfv2.view_models`` (JSON list), ``epfv2.frames``,
-``epfv2.features`` (encoder and decoder: ``[V, L, C]``), ``epfv2.state_pairs`` (stream and decoder: JSON ``{output: input}`` to feed back each frame), ``epfv2.units`` and
+(``metadata_props``): ``epfv2.mode``, ``epfv2.model``, ``epfv2.weights`` (:func:`weights_fingerprint`),
+``epfv2.view_models`` (JSON list), ``epfv2.frames``, ``epfv2.features`` (encoder and decoder: ``[V, L, C]``),
+``epfv2.state_pairs`` (stream and decoder: JSON ``{output: input}`` to feed back each frame), ``epfv2.units`` and
 ``epfv2.frames_convention``, so a runtime without this package can use it.
 """
 

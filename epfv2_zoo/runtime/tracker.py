@@ -2,9 +2,9 @@
 
 The file's inputs and outputs are the stream wrapper's (:mod:`epfv2_zoo.export.wrappers`): this frame's images (a
 decoder-mode file, :mod:`epfv2_zoo.export.split`: the backbone's features instead, from :class:`OnnxEncoder` or an
-engine of the user's) and headset pose, the rig tensors (``params (B, V, P)``, ``image_size (B, V, 2)`` as (width, height) px,
-``headset_from_camera (B, V, 4, 4)`` m), and the state (``previous_pose``, ``has_previous``, per temporal layer the
-KV cache); every state input ``X`` has an output ``next_X`` that is fed back on the next frame. The export writes what
+engine of the user's) and headset pose, the rig tensors (``params (B, V, P)``, ``image_size (B, V, 2)`` as (width,
+height) px, ``headset_from_camera (B, V, 4, 4)`` m), and the state (``previous_pose``, ``has_previous``, per
+temporal layer the KV cache); every state input ``X`` has an output ``next_X`` that is fed back on the next frame. The export writes what
 a runtime needs into the file's metadata (``epfv2.*`` keys): the state pairs, the rig tensors of the export rig, the
 camera models per view and their parameter names.
 """
@@ -176,8 +176,11 @@ class OnnxTracker:
                               else (self.batch_size, *(int(d) for d in self.inputs["features"].shape[1:])))
         self.encoder = None if encoder is None else self._encoder(encoder, meta, threads, providers)
         #: ``(B, V, C, H, W)`` of the images ``step`` takes (None: a decoder-mode file without an encoder).
-        self.image_shape = (self.encoder.image_shape if self.encoder is not None else None if self.mode == "decoder"
-                            else (self.batch_size, *(int(d) for d in self.inputs["images"].shape[1:])))
+        self.image_shape = None
+        if self.encoder is not None:
+            self.image_shape = self.encoder.image_shape
+        elif self.mode == "stream":
+            self.image_shape = (self.batch_size, *(int(d) for d in self.inputs["images"].shape[1:]))
         if rig is None:
             if "epfv2.rig" not in meta:
                 raise ValueError(f"{self.path} carries no rig (exported by an older epfv2_zoo): pass rig=FILE")
