@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import torch
 
 from epfv2_zoo.body.skeleton import Skeleton
+from epfv2_zoo.geometry.shapes import broadcast_shape
 
 Tensor = torch.Tensor
 
@@ -137,12 +138,12 @@ def forward_kinematics(
     if bone_scales is not None:
         if bone_scales.shape[-1:] != (j,):
             raise ValueError(f"bone_scales must end in {j}, got {tuple(bone_scales.shape)}")
-        batch = torch.broadcast_shapes(batch, bone_scales.shape[:-1])
+        batch = broadcast_shape(batch, bone_scales.shape[:-1])
         offsets = offsets * bone_scales.unsqueeze(-1)
     if root_transform is not None:
         if root_transform.shape[-2:] != (4, 4):
             raise ValueError(f"root_transform must end in (4, 4), got {tuple(root_transform.shape)}")
-        batch = torch.broadcast_shapes(batch, root_transform.shape[:-2])
+        batch = broadcast_shape(batch, root_transform.shape[:-2])
     # Local homogeneous transforms [L_j | s_j o_j; 0 0 0 1] in level order, split into contiguous per-level blocks:
     # the backward of split is one cat, and each level only gathers parents from the (small) previous block.
     rots = local_rotations.expand(*batch, j, 3, 3).index_select(-3, plan.order)

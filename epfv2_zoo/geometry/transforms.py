@@ -16,6 +16,8 @@ import math
 
 import torch
 
+from epfv2_zoo.geometry.shapes import broadcast_shape
+
 Tensor = torch.Tensor
 
 #: The world's up axis (EgoBody3M: y-up).
@@ -28,7 +30,7 @@ def make_transform(rotation: Tensor, translation: Tensor) -> Tensor:
         raise ValueError(f"rotation must end in (3, 3), got {tuple(rotation.shape)}")
     if translation.shape[-1] != 3:
         raise ValueError(f"translation must end in 3, got {tuple(translation.shape)}")
-    batch = torch.broadcast_shapes(rotation.shape[:-2], translation.shape[:-1])
+    batch = broadcast_shape(rotation.shape[:-2], translation.shape[:-1])
     out = torch.zeros(*batch, 4, 4, dtype=rotation.dtype, device=rotation.device)
     out[..., :3, :3] = rotation
     out[..., :3, 3] = translation

@@ -37,6 +37,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from epfv2_zoo.geometry.shapes import broadcast_shape
 from epfv2_zoo.layers.mlp import apply_layer
 from epfv2_zoo.layers.rope import is_exporting
 
@@ -94,7 +95,7 @@ class MultiViewCrossAttention(nn.Module):
             if pos.shape[-1] != c or pos.dim() < 2 or pos.dim() > 4:
                 raise ValueError(f"pos must be (L, C), (V, L, C) or (N, V, L, C), got {tuple(pos.shape)}")
             try:
-                if torch.broadcast_shapes(pos.shape, features.shape) != features.shape:
+                if broadcast_shape(pos.shape, features.shape) != tuple(features.shape):
                     raise RuntimeError
             except RuntimeError as err:
                 raise ValueError(f"pos {tuple(pos.shape)} does not broadcast to features {tuple(features.shape)}") from err

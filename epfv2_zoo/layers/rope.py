@@ -21,6 +21,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from epfv2_zoo.geometry.shapes import broadcast_shape
+
 Tensor = torch.Tensor
 
 
@@ -66,7 +68,7 @@ def apply_rope(x: Tensor, positions: Tensor, inv_freq: Tensor) -> Tensor:
         raise ValueError(f"x last dim {x.shape[-1]} != 2 * len(inv_freq) = {2 * inv_freq.shape[-1]}")
     else:
         try:
-            torch.broadcast_shapes(positions.shape, x.shape[:-1])
+            broadcast_shape(positions.shape, x.shape[:-1])
         except RuntimeError as err:
             raise ValueError(
                 f"positions {tuple(positions.shape)} do not broadcast against x {tuple(x.shape[:-1])} (x without D)"
