@@ -38,7 +38,7 @@ ZOO_COMMANDS: dict[str, str] = {
              "PNG.",
     "publish": "Turn a training checkpoint into a Hub repo folder (weights, config, rig, model card); optionally push "
                "it.",
-    "export": "Export a model to ONNX (clip or streaming mode, dynamic batch) and check it against onnxruntime.",
+    "export": "Export a model to ONNX (clip, stream, split encoder / decoder; dynamic batch), checked by onnxruntime.",
     "bench": "Run a benchmark: latency (per-frame streaming latency beside the paper's table) or ablations (the "
              "paper's ablations on the synthetic rig).",
     "viz": "Draw a prediction file (.npz), or a model run on a synthetic sequence: per-frame summary PNGs "
