@@ -76,7 +76,7 @@ def test_tracked_joints_equal_the_batch_forward(model, recording, tmp_path, caps
 
 def test_compiled_tracking_equals_the_batch_forward(model, recording):
     rec = open_recording(recording, recording.parent / "rig.json", recording / "poses.json")
-    result = track(model, rec, progress=False, compile="eager")  # dynamo's graph capture; inductor: test_compiled_stream
+    result = track(model, rec, progress=False, compile="eager")  # dynamo's capture; inductor: test_compiled_stream
     np.testing.assert_allclose(result.joints_headset, _batch_forward(model, rec).numpy(), atol=1e-5)
 
 
@@ -170,3 +170,28 @@ def test_bad_input_is_refused_before_any_work_naming_the_file(recording, tmp_pat
     assert "cannot read image file" in err and "0004_cam2.jpg" in err
     (seq / "0004_cam2.jpg").unlink()
     assert "no image of camera(s) [2]" in refused()
+
+
+def test_tracking_through_an_exported_file_equals_the_torch_tracker(model, recording, tmp_path, capsys):
+    from epfv2_zoo.export.onnx_export import export_onnx
+    from epfv2_zoo.models.registry import create_model
+
+    rig, poses = str(recording.parent / "rig.json"), str(recording / "poses.json")
+    reference = _batch_forward(model, open_recording(recording, rig, poses)).numpy()
+    stream = export_onnx(model, tmp_path / "stream.onnx", "stream").path
+    encoder = export_onnx(model, tmp_path / "encoder.onnx", "encoder").path
+    decoder = export_onnx(model, tmp_path / "decoder.onnx", "decoder").path
+    for extra in (["--onnx", str(stream)], ["--onnx", str(decoder), "--encoder", str(encoder)]):
+        out = tmp_path / "p.npz"
+        assert main(["track", str(recording), "--rig", rig, "--poses", poses, "--out", str(out), "--quiet",
+                     *extra]) == 0
+        result = TrackOutput.load(out)
+        np.testing.assert_allclose(result.joints_headset, reference, atol=1e-4)
+        assert result.cholesky.shape == (FRAMES, 26, 3, 3) and result.joint_rotations is None  # not a graph output
+    capsys.readouterr()
+    other = export_onnx(create_model("epfv2-small").eval(), tmp_path / "other.onnx", "stream",
+                        rig=model.default_rig).path
+    assert main(["track", str(recording), "--rig", rig, "--poses", poses, "--onnx", str(other), "--quiet"]) == 2
+    assert "exported from other weights" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="compile= is for the torch tracker"):
+        track(model, open_recording(recording, rig, poses), progress=False, compile="eager", onnx=stream)

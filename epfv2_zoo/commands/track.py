@@ -7,7 +7,9 @@ runtime exports). Everything is checked before any work (:mod:`epfv2_zoo.trackin
 resized to the model's input size (the rig adjusted exactly), streamed through ``model.stream(rig)`` with a progress
 bar, and the predictions are written (:mod:`epfv2_zoo.tracking.output`; ``.npz`` and, with ``--json``, JSON).
 ``--viz DIR`` adds an overlay GIF (``--video mp4`` needs ffmpeg) and a 3D plot of the trajectory; ``--rerun out.rrd``
-a Rerun recording of every frame (:mod:`epfv2_zoo.viz.rerun_log`).
+a Rerun recording of every frame (:mod:`epfv2_zoo.viz.rerun_log`). ``--onnx FILE`` runs an exported file of the
+``--model``'s weights (``epfv2 export --mode stream``, or ``--mode decoder`` with ``--encoder FILE``) in the torch-free
+runtime instead, to check a deployed graph on your recording.
 """
 
 from __future__ import annotations
@@ -49,6 +51,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run each frame as one torch.compile graph (inductor; needs a C++ compiler): the first "
                              "frame compiles for about a minute on a CPU, later ones are faster (see "
                              "docs/results/decoder_step.md); for long recordings")
+    parser.add_argument("--onnx", type=Path, default=None,
+                        help="run this exported file (epfv2 export --model's weights, --mode stream or decoder) with "
+                             "the torch-free runtime instead of the torch tracker")
+    parser.add_argument("--encoder", type=Path, default=None,
+                        help="with a decoder-mode --onnx: its encoder file (--mode encoder, float32 or int8)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -80,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"[track] note: the model was trained on rig {model.default_rig.name!r}, this recording is "
               f"{recording.rig.name!r}; expect a domain gap until it is fine-tuned on this headset")
     output = track(model, recording, model_name=args.model, resize_mode=args.resize_mode, progress=not args.quiet,
-                   compile=args.compile)
+                   compile=args.compile, onnx=args.onnx, encoder=args.encoder)
     written = [output.save(out)]
     if args.json is not None:
         written.append(output.save(args.json))

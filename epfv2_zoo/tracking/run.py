@@ -2,8 +2,10 @@
 
 :func:`track` reads one frame of every camera at a time, resizes each view to the model's input size with the rig
 adjusted exactly as the data loaders do (:func:`epfv2_zoo.data.image_io.fit_rig`), and feeds it with that frame's
-headset pose to ``model.stream(rig)``. Only the predictions stay in memory (about 2.6 KB per frame for the 26-joint
-body), so a recording longer than memory is fine. Its outputs equal the batch forward of the same frames.
+headset pose to ``model.stream(rig)``, or to the torch-free runtime on an exported file of the same weights
+(``onnx=``: a stream-mode file, or a decoder-mode file with its ``encoder``). Only the predictions stay in memory
+(about 2.6 KB per frame for the 26-joint body), so a recording longer than memory is fine. Its outputs equal the
+batch forward of the same frames.
 :func:`write_visuals` draws an overlay GIF (or MP4) over evenly spaced frames and a 3D plot in the world frame.
 """
 
@@ -40,18 +42,52 @@ def read_frame(recording: Recording, t: int, plans: Sequence) -> Tensor:
                         for v, (cam, plan) in enumerate(zip(rig.cameras, plans))])
 
 
-def _array(x: Tensor | None) -> np.ndarray | None:
+def _array(x: Tensor | np.ndarray | None) -> np.ndarray | None:
+    if isinstance(x, np.ndarray):
+        return x[0].astype(np.float32)
     return None if x is None else x[0].detach().cpu().float().numpy()
+
+
+def onnx_tracker(model, rig: Rig, onnx: str | Path, encoder: str | Path | None = None):
+    """An ``OnnxTracker`` on ``onnx`` with ``rig``'s calibration whose ``step`` takes the torch frames ``track`` reads;
+    ``ValueError`` unless the file was exported from ``model``'s weights."""
+    from epfv2_zoo.export.onnx_export import weights_fingerprint
+    from epfv2_zoo.runtime import OnnxTracker
+
+    tracker = OnnxTracker(onnx, rig=rig.to_dict(), encoder=encoder)
+    exported = dict(tracker.session.get_modelmeta().custom_metadata_map).get("epfv2.weights")
+    ours = weights_fingerprint(model)
+    if exported != ours:
+        raise ValueError(f"{onnx} was exported from other weights than model {model.cfg.name!r} (fingerprint "
+                         f"{exported}, the model's {ours}): pass the --model it was exported from")
+
+    return _NumpyFrames(tracker)
+
+
+class _NumpyFrames:
+    """``step(images, world_from_headset)`` on the torch frames :func:`track` reads, for an ``OnnxTracker``."""
+
+    def __init__(self, tracker) -> None:
+        self.tracker = tracker
+
+    def step(self, images: Tensor, world_from_headset: Tensor):
+        return self.tracker.step(images.numpy(), world_from_headset.numpy())
 
 
 @torch.no_grad()
 def track(model, recording: Recording, *, model_name: str = "", resize_mode: FitMode = "resize",
-          progress: bool = True, compile: bool | str = False) -> TrackOutput:
+          progress: bool = True, compile: bool | str = False, onnx: str | Path | None = None,
+          encoder: str | Path | None = None) -> TrackOutput:
     """Stream every frame of ``recording`` through ``model`` (module docstring); ``compile``: as in
-    ``model.stream(rig, compile=...)`` (the first frame compiles the step, about a minute on a CPU)."""
+    ``model.stream(rig, compile=...)`` (the first frame compiles the step, about a minute on a CPU); ``onnx``
+    (and ``encoder``): run an exported file of ``model``'s weights with the torch-free runtime instead."""
     plans, rig = model_rig(model, recording, resize_mode)
     model.eval()
-    tracker = model.stream(rig, compile=compile)
+    if onnx is not None and compile:
+        raise ValueError("compile= is for the torch tracker; an exported file runs in onnxruntime (omit one)")
+    if onnx is None and encoder is not None:
+        raise ValueError("encoder= goes with onnx= (a decoder-mode file)")
+    tracker = model.stream(rig, compile=compile) if onnx is None else onnx_tracker(model, rig, onnx, encoder)
     t_total, j = recording.num_frames, model.skeleton.num_joints
     steps = range(t_total)
     if progress:
@@ -62,8 +98,8 @@ def track(model, recording: Recording, *, model_name: str = "", resize_mode: Fit
     for t in steps:
         out = tracker.step(read_frame(recording, t, plans), recording.world_from_headset[t].float())
         values = {"joints_headset": out.joints_headset, "joints_world": out.joints_world,
-                  "proposal_headset": out.proposal, "joint_rotations": out.joint_rotations,
-                  "body_scales": out.body_scales, "cholesky": out.cholesky}
+                  "proposal_headset": out.proposal, "joint_rotations": getattr(out, "joint_rotations", None),
+                  "body_scales": getattr(out, "body_scales", None), "cholesky": out.cholesky}
         for key, value in values.items():
             if value is not None:
                 rows.setdefault(key, []).append(_array(value))
