@@ -122,6 +122,8 @@ def test_split_runtime_refuses_what_does_not_fit(exported, tmp_path):
         encoder(images * 255)
     with pytest.raises(ValueError, match="not an epfv2 encoder export"):
         OnnxEncoder(stream)
+    with pytest.raises(FileNotFoundError, match="no ONNX file at"):
+        OnnxTracker(root / "small_decoder.onnx", encoder=root / "missing_encoder.onnx")
     assert decoder.frames_seen == 0  # no refused frame moved the state
     with pytest.raises(ValueError, match="same batch_size"):
         OnnxTracker(root / "small_decoder.onnx", encoder=encoder, batch_size=2)

@@ -193,5 +193,8 @@ def test_tracking_through_an_exported_file_equals_the_torch_tracker(model, recor
                         rig=model.default_rig).path
     assert main(["track", str(recording), "--rig", rig, "--poses", poses, "--onnx", str(other), "--quiet"]) == 2
     assert "exported from other weights" in capsys.readouterr().err
+    assert main(["track", str(recording), "--rig", rig, "--poses", poses, "--onnx", str(tmp_path / "no.onnx"),
+                 "--quiet"]) == 2
+    assert "no ONNX file at" in capsys.readouterr().err
     with pytest.raises(ValueError, match="compile= is for the torch tracker"):
         track(model, open_recording(recording, rig, poses), progress=False, compile="eager", onnx=stream)

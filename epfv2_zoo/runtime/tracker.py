@@ -43,6 +43,9 @@ def _session(path: Path, threads: int | None, providers: list[str] | None, spinn
     right after it (a split export's encoder then decoder) would otherwise compete with for the cores."""
     import onnxruntime as ort
 
+    if not path.is_file():
+        raise FileNotFoundError(f"no ONNX file at {path} (write one with `epfv2 export NAME --out {path.name} --mode "
+                                "stream`, or --mode encoder / decoder)")
     options = ort.SessionOptions()
     if threads is not None:
         options.intra_op_num_threads = int(threads)

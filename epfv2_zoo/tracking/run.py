@@ -5,7 +5,7 @@ adjusted exactly as the data loaders do (:func:`epfv2_zoo.data.image_io.fit_rig`
 headset pose to ``model.stream(rig)``, or to the torch-free runtime on an exported file of the same weights
 (``onnx=``: a stream-mode file, or a decoder-mode file with its ``encoder``). Only the predictions stay in memory
 (about 2.6 KB per frame for the 26-joint body), so a recording longer than memory is fine. Its outputs equal the
-batch forward of the same frames.
+batch forward of the same frames (an exported float32 file's to 1e-4).
 :func:`write_visuals` draws an overlay GIF (or MP4) over evenly spaced frames and a 3D plot in the world frame.
 """
 
@@ -60,7 +60,6 @@ def onnx_tracker(model, rig: Rig, onnx: str | Path, encoder: str | Path | None =
     if exported != ours:
         raise ValueError(f"{onnx} was exported from other weights than model {model.cfg.name!r} (fingerprint "
                          f"{exported}, the model's {ours}): pass the --model it was exported from")
-
     return _NumpyFrames(tracker)
 
 
