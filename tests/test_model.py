@@ -179,6 +179,20 @@ def test_stream_accepts_a_single_rig_and_unbatched_frames(tiny):
     assert tracker.frames_seen == 1
 
 
+def test_stream_outputs_are_ordinary_tensors(tiny):
+    # The eager step runs in inference mode; what it returns must still take in-place edits and enter autograd.
+    images, _, pose = inputs_for(tiny, b=1, t=2)
+    tracker = tiny.stream(looking_down_rig(2, *tiny.cfg.image_size))
+    out = tracker.step(images[0, 0], pose[0, 0])
+    assert not out.joints_headset.is_inference() and not out.cholesky.is_inference()
+    out.joints_headset[..., 0] *= -1.0
+    weight = torch.ones(3, requires_grad=True)
+    (out.joints_world * weight).sum().backward()
+    assert weight.grad is not None and torch.isfinite(weight.grad).all()
+    second = tracker.step(images[0, 1], pose[0, 1])  # the state made in inference mode feeds the next step
+    assert tracker.frames_seen == 2 and torch.isfinite(second.joints_headset).all()
+
+
 def test_param_head_outputs_exact_skeletons(tiny):
     images, rig, pose = inputs_for(tiny)
     # Perturb the head so the prediction is not the rest pose.

@@ -67,6 +67,12 @@ def row_major(x: Tensor | None) -> Tensor | None:
     return x if list(x.stride()) == strides else x.as_strided(x.shape, strides)
 
 
+def _ordinary(out):
+    """``out`` (a dataclass of tensors made in inference mode) with each tensor cloned into an ordinary one."""
+    return dataclasses.replace(out, **{f.name: getattr(out, f.name).clone() for f in dataclasses.fields(out)
+                                       if isinstance(getattr(out, f.name), Tensor)})
+
+
 class StreamingTracker:
     """Stateful wrapper over :meth:`EPFv2.forward_step` for one rig and a fixed batch size.
 
@@ -171,7 +177,8 @@ class StreamingTracker:
                                "for inductor") from err
         self._compiled_kinds.add(kind)
         check_frame_values(values)  # raises before the state is kept, as the eager step would have
-        return out, dataclasses.replace(state, frames_seen=seen + 1)
+        self.state = dataclasses.replace(state, frames_seen=seen + 1)
+        return out
 
     def reset(self) -> None:
         """Forget the history: the next step starts a new sequence."""
@@ -208,9 +215,13 @@ class StreamingTracker:
         if world_from_headset is not None:
             world_from_headset = world_from_headset.to(device=param.device, dtype=param.dtype)
         if self.compiled is not None:
-            out, self.state = self._compiled_step(images, world_from_headset, subject, features)
-        else:
-            extra = {} if features is None else {"features": features}
+            return self._compiled_step(images, world_from_headset, subject, features).frame(0)
+        extra = {} if features is None else {"features": features}
+        # Inference mode skips the autograd and version-counter dispatch of every op, which no_grad still runs:
+        # 1.2x faster for the ~500 small ops of a decoder step (docs/results/decoder_step.md). The state stays an
+        # inference tensor (only this tracker reads it); the outputs are cloned out of it into ordinary tensors,
+        # which a caller may edit in place or use in an autograd graph.
+        with torch.inference_mode():
             out, self.state = self.model.forward_step(images, self.rig, world_from_headset, self.state, subject,
                                                       projector=self.projector, **extra)
-        return out.frame(0)
+        return _ordinary(out.frame(0))
