@@ -68,6 +68,20 @@ def test_rope_scores_depend_only_on_relative_position():
     assert not torch.allclose(score(3, 1), score(3, 2))
 
 
+def test_rope_relative_rotations_rotate_to_each_slot_offset():
+    emb = RotaryEmbedding(16)
+    q = torch.randn(3, 2, 16)
+    rel = emb.relative_rotations(5, q.dtype, q.device)  # (16, 5 * 16)
+    got = (q @ rel).reshape(3, 2, 5, 16)
+    for s in range(5):
+        torch.testing.assert_close(got[:, :, s], emb.apply(q, torch.tensor(4 - s)), atol=1e-6, rtol=0)
+    assert emb.relative_rotations(5, q.dtype, q.device) is rel  # cached
+    # The score it gives equals rotating both: rope(q, 4) . rope(k, s).
+    k = torch.randn(3, 2, 5, 16)
+    both = (emb.apply(q, torch.tensor(4))[:, :, None] * emb.apply(k, torch.arange(5.0))).sum(-1)
+    torch.testing.assert_close((got * k).sum(-1), both, atol=1e-5, rtol=0)
+
+
 def test_rope_positions_broadcast_long_and_batched():
     emb = RotaryEmbedding(4)
     x = torch.randn(2, 3, 5, 4)  # (B, H, T, D)

@@ -11,9 +11,9 @@ numbers (frame indices); any float or integer tensor that broadcasts against ``x
 Only elementwise ops, ``roll`` and slicing are used, so it exports to ONNX.
 
 ``rotate_half(x) * sin`` is computed as ``roll(x, D/2) * [-sin, sin]`` (the same products, sign moved onto the
-table): one op instead of four. :meth:`RotaryEmbedding.tables` caches the cos / signed-sin tables of positions
-``0 .. n-1`` per dtype and device, so a module rotating by integer slots (the temporal attention) pays no
-trigonometry per call; :func:`apply_rope` builds the same tables from its positions, so both give equal results.
+table): one op instead of four. :meth:`RotaryEmbedding.relative_rotations` caches, per dtype and device, the
+rotations of a window's slot offsets as one matrix built from the same tables, so the temporal attention pays no
+trigonometry per call and rotates its query with one matmul.
 """
 
 from __future__ import annotations
@@ -98,18 +98,25 @@ class RotaryEmbedding(nn.Module):
         self.register_buffer("inv_freq", rope_inverse_frequencies(head_dim, base), persistent=False)
         self._tables: dict[tuple, tuple[Tensor, Tensor]] = {}
 
-    def tables(self, num_positions: int, dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tensor]:
-        """Cached :func:`rope_tables` of positions ``0 .. num_positions - 1``: ``(cos, signed_sin)``, each
-        ``(num_positions, head_dim)`` in the compute dtype of ``dtype`` inputs (float32 at least)."""
+    def relative_rotations(self, window: int, dtype: torch.dtype, device: torch.device) -> Tensor:
+        """``(head_dim, window * head_dim)``: ``(q @ M).reshape(..., window, head_dim)[..., s, :]`` is ``q`` rotated to
+        position ``window - 1 - s``, in the compute dtype of ``dtype`` inputs (float32 at least); cached.
+
+        Why: a query at position ``m`` and a key at ``n`` score ``rope(q, m) . rope(k, n) = rope(q, m - n) . k`` (the
+        rotations are orthogonal and compose by adding angles), so a query at the window's last slot can meet the
+        window's un-rotated keys rotated once per slot offset: one matmul instead of rotating the query and all keys.
+        Built by rotating the identity's rows (the rotation is linear in ``x``)."""
         compute = torch.promote_types(dtype, self.inv_freq.dtype)
-        key = (num_positions, compute, self.inv_freq.dtype, device)
+        key = (window, compute, self.inv_freq.dtype, device)
         cached = self._tables.get(key)
         if cached is None:
-            # Built outside inference mode, so tables first made during `predict` still work in a training step
-            # (a traced export sees them as constants).
+            # Built outside inference mode, so a matrix first made during `predict` still works in a training step
+            # (a traced export sees it as a constant).
             with torch.inference_mode(False), torch.no_grad():
-                positions = torch.arange(num_positions, device=device)
-                cached = self._tables[key] = rope_tables(positions, self.inv_freq.to(device), compute)
+                offsets = torch.arange(window - 1, -1, -1, device=device)  # slot s -> offset window - 1 - s
+                cos, sin = rope_tables(offsets, self.inv_freq.to(device), compute)  # (W, D)
+                eye = torch.eye(self.head_dim, dtype=compute, device=device)[:, None, :]  # (D, 1, D)
+                cached = self._tables[key] = rotate_with(eye, cos, sin).reshape(self.head_dim, -1)
         return cached
 
     def apply(self, x, positions: Tensor | None = None):  # type: ignore[override]

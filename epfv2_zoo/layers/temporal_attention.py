@@ -8,7 +8,8 @@ Positions (why streaming equals the batch forward exactly, for any sequence leng
 RoPE makes a score depend only on the query-key offset. Both paths therefore use *window-relative*
 positions: the keys of the window ending at frame t sit in slots ``0 .. window-1`` (slot ``window-1``
 is frame t itself) and are rotated by their slot index, the query by ``window-1``. Keys are stored
-UN-rotated in the cache and rotated when used. The batch forward gathers, for every frame, the same
+UN-rotated in the cache; the score of slot s is computed as ``rope(q, window-1-s) . k_s``, which equals
+``rope(q, window-1) . rope(k_s, s)``. The batch forward gathers, for every frame, the same
 ``window`` slots (frames before the clip start are empty, invalid slots) and runs the same per-frame
 attention as ``step``, so both run identical arithmetic; angles never exceed ``(window-1) * 1 rad``,
 so there is no precision loss on hour-long streams (an absolute frame counter would grow without bound).
@@ -19,9 +20,9 @@ another frame; every frame always attends to itself, so no row is fully masked (
 invalid frame's own output is still defined (callers mask its loss). Masked scores are set to the
 dtype's most negative finite value (never -inf).
 
-Cost: a streaming step attends one query to ``window`` keys, so its time is the number of ops, not FLOPs. The RoPE
-tables of the ``window`` slots are cached (:meth:`RotaryEmbedding.tables`), the projections go through
-``torch.nn.functional`` (no module-call overhead) and the attention is written out (``softmax(masked(q k^T /
+Cost: a streaming step attends one query to ``window`` keys, so its time is the number of ops, not FLOPs. The query
+is rotated to every slot offset by one matmul with a cached matrix (:meth:`RotaryEmbedding.relative_rotations`),
+the projections go through ``torch.nn.functional`` (no module-call overhead) and the attention is written out (``softmax(masked(q k^T /
 sqrt(Dh))) v``, a handful of ops) instead of ``scaled_dot_product_attention``, whose CPU kernel costs several times
 that for one query row. Both paths run :meth:`CausalTemporalAttention._attend_windows`, so they stay equal.
 
@@ -40,7 +41,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from epfv2_zoo.layers.rope import RotaryEmbedding, is_exporting, rotate_with
+from epfv2_zoo.layers.rope import RotaryEmbedding, is_exporting
 
 Tensor = torch.Tensor
 
@@ -97,14 +98,14 @@ class CausalTemporalAttention(nn.Module):
         key_valid ``(N, W)`` bool. Returns ``(N, H, Dh)`` before ``out_proj``.
         """
         w = self.window
-        cos, sin = self.rope.tables(w, q.dtype, q.device)  # (W, Dh): slot positions 0 .. W-1
-        dtype = cos.dtype  # float32 at least (bf16 inputs are rotated in float32, as apply_rope does)
-        q_rot = rotate_with(q if q.dtype == dtype else q.to(dtype), cos[w - 1], sin[w - 1])  # position window-1
-        k_rot = rotate_with(k_win if k_win.dtype == dtype else k_win.to(dtype), cos, sin)
-        if dtype != q.dtype:
-            q_rot, k_rot = q_rot.to(q.dtype), k_rot.to(k_win.dtype)
+        rel = self.rope.relative_rotations(w, q.dtype, q.device)  # (Dh, W * Dh)
+        dtype = rel.dtype  # float32 at least (bf16 inputs are rotated in float32, as apply_rope does)
+        # rope(q, w-1) . rope(k_s, s) = rope(q, w-1-s) . k_s: the query rotated once per slot offset meets the
+        # un-rotated keys (RotaryEmbedding.relative_rotations), so neither the query nor the W keys are rotated.
+        q_rel = torch.matmul(q if q.dtype == dtype else q.to(dtype), rel).reshape(*k_win.shape)  # (N, H, W, Dh)
+        dots = (q_rel * (k_win if k_win.dtype == dtype else k_win.to(dtype))).sum(-1)
         attend = key_valid | self._self_slot(w, key_valid.device)  # a frame always attends to itself
-        scores = torch.matmul(k_rot, q_rot.unsqueeze(-1)).squeeze(-1) * (1.0 / math.sqrt(self.head_dim))
+        scores = (dots if dots.dtype == q.dtype else dots.to(q.dtype)) * (1.0 / math.sqrt(self.head_dim))
         # Masked keys get the dtype's most negative finite value (weight exactly 0, never a NaN row).
         scores = scores.masked_fill(~attend[:, None, :], torch.finfo(scores.dtype).min)  # (N, H, W)
         weights = torch.softmax(scores, dim=-1)
