@@ -4,7 +4,7 @@ The stream-mode file runs the backbone in the same call, whose convolutions are 
 arithmetic, so its latency says nothing about the step. The decoder-mode export (``epfv2 export --mode decoder``,
 :mod:`epfv2_zoo.export.split`, what ``OnnxTracker`` runs beside an encoder) takes the backbone's features instead of
 the images; here it is timed on what :func:`~epfv2_zoo.bench.decoder_step.steady_state_step` times eagerly and
-:func:`~epfv2_zoo.bench.decoder_step.compiled_steady_state_step` compiled: the same frame, features and full cache.
+:func:`~epfv2_zoo.bench.decoder_step.tracker_steady_state_step` compiled: the same frame, features and full cache.
 """
 
 from __future__ import annotations

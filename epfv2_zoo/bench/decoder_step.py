@@ -16,7 +16,9 @@ Figures, all from one process:
 * per module (inclusive ``record_function`` scopes around the parts' calls) and per op (self CPU time) from
   ``torch.profiler`` over ``profiled`` further calls; profiler times carry its own per-op overhead, so read them as
   shares, and the wall time as the figure;
-* the same step compiled (``model.stream(rig, compile=True)``) and as the decoder half of a split export
+* the same step through ``model.stream(rig)``'s eager tracker (what a user's call costs: the frame's checks, the
+  tracker's inference mode and the copies of its outputs included), compiled (``model.stream(rig, compile=True)``)
+  and as the decoder half of a split export
   (``epfv2 export --mode decoder``) run by onnxruntime, bare and through ``OnnxTracker.step(features=...)``
   (:mod:`epfv2_zoo.bench.decoder_onnx`), timed round-robin with the eager one.
 
@@ -27,6 +29,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
+import inspect
 import json
 import statistics
 import time
@@ -66,6 +70,7 @@ class StepProfile:
     profiled_ms: float  # profiler wall time per step (its overhead included)
     modules: list[ModuleTime] = field(default_factory=list)
     ops: list[OpTime] = field(default_factory=list)
+    tracker_ms: float | None = None  # median wall time of model.stream()'s eager step, same features (the user's call)
     compiled_ms: float | None = None  # median wall time of model.stream(compile=True)'s step, same features
     compiled_ms_min: float | None = None
     compile_s: float | None = None  # its first call: tracing and code generation
@@ -148,7 +153,6 @@ def steady_state_step(name: str, views: int = 4, height: int = 256, width: int =
     Call it under ``torch.inference_mode``. ``package``: the importable name of the zoo to build it with
     (``--baseline``: an older copy of the package, renamed, profiled side by side in the same process; it has no
     projector)."""
-    import importlib
 
     import torch
 
@@ -180,31 +184,32 @@ def steady_state_step(name: str, views: int = 4, height: int = 256, width: int =
     return model, step
 
 
-def compiled_steady_state_step(model, views: int = 4, height: int = 256, width: int = 320):
-    """``(step, compile_s)``: ``step()`` is one ``model.stream(rig, compile=True)`` step on the frame of
-    :func:`steady_state_step` with its backbone features given (so only the decoder and heads are compiled and
-    timed, the frame's value checks included), the cache filled with the same ``window - 1`` frames first."""
+def tracker_steady_state_step(model, views: int = 4, height: int = 256, width: int = 320, compile: bool = False):
+    """``(step, first_s)``: ``step()`` is one ``model.stream(rig, compile=compile)`` step on the frame of
+    :func:`steady_state_step` with its backbone features given (so only the decoder and heads run, the frame's
+    checks and the tracker's own work included: what a user's call costs), the cache filled with the same
+    ``window - 1`` frames first. ``first_s``: the first call's time (with ``compile``, tracing and code generation)."""
     import torch
 
     from epfv2_zoo.bench.latency import frame_inputs
 
     _, clip, images, pose = frame_inputs(model, views, height, width)
     needs_pose = model.query.needs_headset_pose
-    tracker = model.stream(clip.rig, compile=True)
+    tracker = model.stream(clip.rig, compile=compile)
     with torch.no_grad():
         encoded = [model.encode(clip.frame(t)[0][:, None]) for t in range(model.cfg.decoder.window)]
-    compile_s = 0.0
+    first_s = 0.0
     for t in range(model.cfg.decoder.window - 1):
         t0 = time.perf_counter()
         tracker.step(clip.frame(t)[0], clip.frame(t)[1] if needs_pose else None, features=encoded[t])
-        compile_s = compile_s or time.perf_counter() - t0  # the first call compiles
+        first_s = first_s or time.perf_counter() - t0
     state = tracker.state
 
     def step():
         tracker.state = state  # the same full cache on every call, as the eager step of steady_state_step
         return tracker.step(images, pose, features=encoded[-1])
 
-    return step, compile_s
+    return step, first_s
 
 
 def module_breakdown(model, step: Callable[[], object], profiled: int = 50,
@@ -249,7 +254,7 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
                  onnx: bool = True) -> list[StepProfile]:
     """Wall time, FLOPs and the profiler's per-module and per-op tables of ``name``'s KV step; with ``baseline`` (a
     package name) the same for that package's code; with ``compiled`` the wall time of the compiled tracker's step
-    (:func:`compiled_steady_state_step`); with ``onnx`` that of the decoder-mode export in onnxruntime
+    (:func:`tracker_steady_state_step`); with ``onnx`` that of the decoder-mode export in onnxruntime
     (:func:`~epfv2_zoo.bench.decoder_onnx.onnx_decoder_step`). All steps are timed round-robin. Returns
     ``[this, baseline]``."""
     import torch
@@ -260,10 +265,14 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
     if baseline:
         built[baseline] = steady_state_step(name, package=baseline)
     timed = {key: step for key, (_, step) in built.items()}
+    for key, (model, _) in built.items():
+        tracker_cls = importlib.import_module(f"{key}.models.streaming").StreamingTracker
+        if "features" in inspect.signature(tracker_cls.step).parameters:  # not in old baselines
+            timed[f"{key} tracker"] = tracker_steady_state_step(model)[0]
     compile_s = diff = None
     if compiled:
         model, eager_step = built["epfv2_zoo"]
-        timed["compiled"], compile_s = compiled_steady_state_step(model)
+        timed["compiled"], compile_s = tracker_steady_state_step(model, compile=True)
         with torch.no_grad():
             want, got = eager_step()[0].frame(0), timed["compiled"]()
             # the proposal and the Cholesky factor too: a random-weight FK head can output its rest pose
@@ -281,7 +290,8 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
             label = name if key == "epfv2_zoo" else f"{name} ({key})"
             profiles.append(StepProfile(model=label, step_ms=statistics.median(times[key]), step_ms_min=min(times[key]),
                                         flops=step_flops(model, step), peak_gflops=peak_gflops,
-                                        ops_per_step=ops_per_step, profiled_ms=profiled_ms, modules=modules, ops=ops))
+                                        ops_per_step=ops_per_step, profiled_ms=profiled_ms, modules=modules, ops=ops,
+                                        tracker_ms=statistics.median(times.get(f"{key} tracker", [float("nan")]))))
     if compiled:
         profiles[0].compiled_ms = statistics.median(times["compiled"])
         profiles[0].compiled_ms_min = min(times["compiled"])
@@ -296,13 +306,16 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
 def _grad_mode(key: str):
     import torch
 
+    if key.endswith(" tracker"):  # a tracker's step sets its own mode, as in a user's loop
+        return contextlib.nullcontext()
     return torch.no_grad() if key == "compiled" else torch.inference_mode()
 
 
 def round_robin(timed: dict[str, Callable[[], object]], warmup: int, repeats: int) -> dict[str, list[float]]:
     """Wall times (ms) of every callable, called in turn ``repeats`` times after ``warmup`` rounds, so load that
-    comes and goes on the machine hits them alike. The eager steps run under inference_mode, the compiled tracker
-    (key ``"compiled"``) under the no_grad it compiled in (the grad mode is one of its graph's guards)."""
+    comes and goes on the machine hits them alike. The bare eager steps run under inference_mode, the compiled
+    tracker (key ``"compiled"``) under the no_grad it compiled in (the grad mode is one of its graph's guards), an
+    eager tracker (a key ending in ``" tracker"``) in no context: its ``step`` sets its own."""
     times: dict[str, list[float]] = {k: [] for k in timed}
     for _ in range(warmup):
         for key, step in timed.items():
@@ -358,6 +371,9 @@ def format_report(report: DecoderStepReport) -> str:
         lines += [f"{p.model}: decoder + heads KV step {p.step_ms:.2f} ms median (min {p.step_ms_min:.2f}), "
                   f"{p.flops / 1e6:.1f} MFLOPs = {p.flop_cost_ms:.3f} ms at the GEMM peak: "
                   f"{p.ratio_to_flop_cost:.1f}x its FLOP cost; {p.ops_per_step:.0f} aten ops per step",
+                  *([] if p.tracker_ms is None else [
+                      f"  through the eager tracker (model.stream(rig).step(..., features=...): the frame's checks "
+                      f"and output copies included): {p.tracker_ms:.2f} ms median"]),
                   *([] if p.compiled_ms is None else [
                       f"  compiled (model.stream(rig, compile=True)): {p.compiled_ms:.2f} ms median (min "
                       f"{p.compiled_ms_min:.2f}), {p.step_ms / p.compiled_ms:.2f}x faster than eager in this run, "
@@ -382,7 +398,9 @@ def format_report(report: DecoderStepReport) -> str:
             new = by_name[p.model.split(" (")[0]]
             lines.append(f"{new.model}: {p.step_ms / new.step_ms:.2f}x faster than {p.model} in this run "
                          f"({new.step_ms:.2f} against {p.step_ms:.2f} ms; {new.ops_per_step:.0f} against "
-                         f"{p.ops_per_step:.0f} aten ops)")
+                         f"{p.ops_per_step:.0f} aten ops)" + ("" if p.tracker_ms is None or new.tracker_ms is None else
+                         f"; through the tracker {p.tracker_ms / new.tracker_ms:.2f}x ({new.tracker_ms:.2f} against "
+                         f"{p.tracker_ms:.2f} ms)"))
     return "\n".join(lines)
 
 

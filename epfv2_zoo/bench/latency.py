@@ -196,8 +196,8 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
     import torch
 
     from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
-    from epfv2_zoo.bench.decoder_step import (compiled_steady_state_step, full_cache_state, module_breakdown,
-                                              step_flops)
+    from epfv2_zoo.bench.decoder_step import (full_cache_state, module_breakdown, step_flops,
+                                              tracker_steady_state_step)
     from epfv2_zoo.export.check import ort_session
     from epfv2_zoo.export.onnx_export import export_onnx
     from epfv2_zoo.export.quantize import calibration_feeds, quantize_export, synthetic_calibration
@@ -227,7 +227,7 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
         onnx_step, _, onnx_diff = onnx_decoder_step(model, views, h, w, threads)
     compiled_step = compile_s = None
     if s.compile:  # outside inference mode: the tracker compiles under its no_grad
-        compiled_step, compile_s = compiled_steady_state_step(model, views, h, w)
+        compiled_step, compile_s = tracker_steady_state_step(model, views, h, w, compile=True)
     with torch.inference_mode():
         projector = ViewProjector(rig_batch)  # built once per rig, as model.stream()'s tracker does
         state = full_cache_state(model, clip, projector=projector)
