@@ -22,9 +22,9 @@ dtype's most negative finite value (never -inf).
 
 Cost: a streaming step attends one query to ``window`` keys, so its time is the number of ops, not FLOPs. The query
 is rotated to every slot offset by one matmul with a cached matrix (:meth:`RotaryEmbedding.relative_rotations`),
-the projections go through ``torch.nn.functional`` (no module-call overhead) and the attention is written out (``softmax(masked(q k^T /
-sqrt(Dh))) v``, a handful of ops) instead of ``scaled_dot_product_attention``, whose CPU kernel costs several times
-that for one query row. Both paths run :meth:`CausalTemporalAttention._attend_windows`, so they stay equal.
+the projections go through ``torch.nn.functional`` (no module-call overhead) and the attention is written out
+(``softmax(masked(q k^T / sqrt(Dh))) v``, a handful of ops) instead of ``scaled_dot_product_attention``, whose CPU
+kernel costs several times that for one query row. Both paths run :meth:`CausalTemporalAttention._attend_windows`, so they stay equal.
 
 Cache (explicit tensors, so a streaming step exports to ONNX with the cache as inputs/outputs):
 ``KVCache(keys (B, H, window-1, Dh), values (B, H, window-1, Dh), valid (B, window-1) bool)``,
