@@ -292,7 +292,8 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
             profiles.append(StepProfile(model=label, step_ms=statistics.median(times[key]), step_ms_min=min(times[key]),
                                         flops=step_flops(model, step), peak_gflops=peak_gflops,
                                         ops_per_step=ops_per_step, profiled_ms=profiled_ms, modules=modules, ops=ops,
-                                        tracker_ms=statistics.median(times.get(f"{key} tracker", [float("nan")]))))
+                                        tracker_ms=(statistics.median(times[f"{key} tracker"])
+                                                    if f"{key} tracker" in times else None)))
     if compiled:
         profiles[0].compiled_ms = statistics.median(times["compiled"])
         profiles[0].compiled_ms_min = min(times["compiled"])
@@ -378,8 +379,8 @@ def format_report(report: DecoderStepReport) -> str:
                   f"{p.flops / 1e6:.1f} MFLOPs = {p.flop_cost_ms:.3f} ms at the GEMM peak: "
                   f"{p.ratio_to_flop_cost:.1f}x its FLOP cost; {p.ops_per_step:.0f} aten ops per step",
                   *([] if p.tracker_ms is None else [
-                      f"  through the eager tracker (model.stream(rig).step(..., features=...): the frame's checks "
-                      f"and output copies included): {p.tracker_ms:.2f} ms median"]),
+                      f"  through the eager tracker (model.stream(rig).step(..., features=...): its casts, feature "
+                      f"checks, inference mode and output copies included): {p.tracker_ms:.2f} ms median"]),
                   *([] if p.compiled_ms is None else [
                       f"  compiled (model.stream(rig, compile=True)): {p.compiled_ms:.2f} ms median (min "
                       f"{p.compiled_ms_min:.2f}), {p.step_ms / p.compiled_ms:.2f}x faster than eager in this run, "
