@@ -96,7 +96,7 @@ class RotaryEmbedding(nn.Module):
         self.head_dim = head_dim
         self.base = base
         self.register_buffer("inv_freq", rope_inverse_frequencies(head_dim, base), persistent=False)
-        self._tables: dict[tuple, tuple[Tensor, Tensor]] = {}
+        self._tables: dict[tuple, Tensor] = {}  # relative_rotations, per window, dtype and device
 
     def relative_rotations(self, window: int, dtype: torch.dtype, device: torch.device) -> Tensor:
         """``(head_dim, window * head_dim)``: ``(q @ M).reshape(..., window, head_dim)[..., s, :]`` is ``q`` rotated to

@@ -24,7 +24,8 @@ Cost: a streaming step attends one query to ``window`` keys, so its time is the 
 is rotated to every slot offset by one matmul with a cached matrix (:meth:`RotaryEmbedding.relative_rotations`),
 the projections go through ``torch.nn.functional`` (no module-call overhead) and the attention is written out
 (``softmax(masked(q k^T / sqrt(Dh))) v``, a handful of ops) instead of ``scaled_dot_product_attention``, whose CPU
-kernel costs several times that for one query row. Both paths run :meth:`CausalTemporalAttention._attend_windows`, so they stay equal.
+kernel costs several times that for one query row. Both paths run :meth:`CausalTemporalAttention._attend_windows`,
+so they stay equal.
 
 Cache (explicit tensors, so a streaming step exports to ONNX with the cache as inputs/outputs):
 ``KVCache(keys (B, H, window-1, Dh), values (B, H, window-1, Dh), valid (B, window-1) bool)``,
@@ -99,7 +100,7 @@ class CausalTemporalAttention(nn.Module):
         """
         w = self.window
         rel = self.rope.relative_rotations(w, q.dtype, q.device)  # (Dh, W * Dh)
-        dtype = rel.dtype  # float32 at least (bf16 inputs are rotated in float32, as apply_rope does)
+        dtype = rel.dtype  # float32 at least: bf16 inputs are rotated in float32 (under autocast, the matmul in bf16)
         # rope(q, w-1) . rope(k_s, s) = rope(q, w-1-s) . k_s: the query rotated once per slot offset meets the
         # un-rotated keys (RotaryEmbedding.relative_rotations), so neither the query nor the W keys are rotated.
         q_rel = torch.matmul(q if q.dtype == dtype else q.to(dtype), rel).reshape(*k_win.shape)  # (N, H, W, Dh)

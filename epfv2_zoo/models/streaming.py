@@ -87,6 +87,10 @@ class StreamingTracker:
     frame gets the same checks and errors as in the eager step: its shapes before the graph, its values (image range,
     pose rigidity) computed inside it and checked before the new state is kept. Outputs equal the eager step's to
     float32 rounding.
+
+    The eager step runs in ``torch.inference_mode`` and returns ordinary tensors (cloned out of it). The state it keeps
+    (:attr:`state`: KV caches, previous pose) holds inference tensors: clone them before editing them in place or
+    using them in an autograd graph.
     """
 
     def __init__(self, model, rig: Rig | RigBatch, batch_size: int = 1, compile: bool | str = False) -> None:
@@ -118,8 +122,8 @@ class StreamingTracker:
         self._weights = [(t, t._version) for t in (*model.parameters(), *model.buffers())]
         self._compiled_kinds: set = set()
         # One eager step on a blank frame first: it fills the constants the model builds lazily (FK level plans,
-        # RoPE tables, positional encodings), so the graph reads them instead of tracing a cache miss that the
-        # next call would fail the guard of, recompiling.
+        # RoPE rotation matrices, positional encodings), so the graph reads them instead of tracing a cache miss
+        # that the next call would fail the guard of, recompiling.
         param = next(model.parameters())
         h, w = model.cfg.image_size
         blank = torch.zeros(self.batch_size, model.cfg.num_views, model.cfg.backbone.in_chans, h, w,
@@ -218,7 +222,7 @@ class StreamingTracker:
             return self._compiled_step(images, world_from_headset, subject, features).frame(0)
         extra = {} if features is None else {"features": features}
         # Inference mode skips the autograd and version-counter dispatch of every op, which no_grad still runs:
-        # 1.2x faster for the ~500 small ops of a decoder step (docs/results/decoder_step.md). The state stays an
+        # about 1.1x faster for the ~500 small ops of a decoder step (docs/results/decoder_step.md). The state stays an
         # inference tensor (only this tracker reads it); the outputs are cloned out of it into ordinary tensors,
         # which a caller may edit in place or use in an autograd graph.
         with torch.inference_mode():
