@@ -45,6 +45,18 @@ def test_the_int8_file_is_quantised_where_it_should_be(pair):
     assert meta["epfv2.mode"] == "stream" and "epfv2.rig" in meta and '"kept_float": ["MatMul"]' in meta[
         "epfv2.quantization"]
     assert int8.kept_float == DEFAULT_KEEP_FLOAT and int8.calibration_feeds == 64
+    # The backbone's activations and residual Adds read int8 (a DequantizeLinear in front of them, which onnxruntime
+    # folds into QLinearConv / QLinearAdd), so no float conversion sits between two int8 convolutions; the decoder's
+    # Adds (its residual stream) stay float32.
+    producer = {out: n for n in graph.graph.node for out in n.output}
+
+    def reads_int8(node):
+        return all(producer.get(i) is not None and producer[i].op_type == "DequantizeLinear" for i in node.input)
+
+    between = [n for n in graph.graph.node if n.op_type in ("Relu", "Add") and n.name.startswith("/backbone/")]
+    decoder_adds = [n for n in graph.graph.node if n.op_type == "Add" and "cross_attn" in n.name]
+    assert between and all(reads_int8(n) for n in between)
+    assert decoder_adds and not any(reads_int8(n) for n in decoder_adds)
     with pytest.raises(ValueError, match="keep_float names no node"):
         quantize_export(fp32, fp32.with_name("x.onnx"), [{}], keep_float=["NoSuchOp"])
 

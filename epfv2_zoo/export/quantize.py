@@ -5,7 +5,9 @@ int8 weights, uint8 activations) on a float32 file written by :func:`~epfv2_zoo.
 Calibration feeds are the graph's real inputs on real frames (:func:`calibration_feeds`): in stream mode the
 float32 graph is stepped through each calibration sequence with its state fed back, so the KV-cache inputs are
 calibrated on the values they take in use. Only the matrix products (``Conv``, ``MatMul``, ``Gemm``: where the
-FLOPs are) are quantised; ``keep_float`` names nodes (or op types) kept in float32 where a layer loses accuracy.
+FLOPs are) are quantised, and the activations and residual Adds between the backbone's convolutions (so no
+float conversion sits between two int8 convolutions); ``keep_float`` names nodes (or op types) kept in float32
+where a layer loses accuracy.
 The int8 file keeps the float file's ``epfv2.*`` metadata, so :class:`epfv2_zoo.runtime.OnnxTracker` runs it alike.
 """
 
@@ -19,8 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
-#: The op types quantised (the compute); everything else stays float32.
+#: The op types quantised (the compute); everything else stays float32, except BETWEEN_CONVOLUTIONS.
 QUANTIZED_OPS = ("Conv", "MatMul", "Gemm")
+#: Also quantised where they sit between the backbone's and the neck's convolutions (nodes under BACKBONE_SCOPES):
+#: a float activation or residual Add there puts a DequantizeLinear before it and a QuantizeLinear after it, and
+#: those 61 conversions took a quarter of the int8 MobileNetV4-S encoder's time (docs/results/quantization.md).
+#: Quantised, onnxruntime folds the Relu into the QLinearConv and runs the Add as QLinearAdd. The decoder's Adds
+#: (its residual stream) stay float32.
+BETWEEN_CONVOLUTIONS = ("Relu", "Clip", "Add")
+#: Node-name scopes of the backbone and the neck in an exported graph (the torch module paths).
+BACKBONE_SCOPES = ("/backbone/", "/projection/")
 #: Kept float32 by default: the decoder's MatMuls (attention and its projections over a handful of tokens) cost the
 #: bundled model 2.6 cm MPJPE when quantised (10.94 against 8.29 cm, `epfv2 bench quantization --keep-float`); with
 #: them in float32 the change is under 0.1 cm, and the backbone's convolutions, where the FLOPs are, are int8.
@@ -135,13 +145,14 @@ def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence
     unknown = [k for k in keep_float if k not in node_names and k not in op_types]
     if unknown:
         raise ValueError(f"keep_float names no node or op type of {fp32_path.name}: {unknown}")
-    exclude = [n.name for n in source.graph.node if n.name in keep_float or n.op_type in keep_float]
+    exclude = [n.name for n in source.graph.node if n.name in keep_float or n.op_type in keep_float
+               or (n.op_type in BETWEEN_CONVOLUTIONS and not any(s in n.name for s in BACKBONE_SCOPES))]
     with tempfile.TemporaryDirectory() as tmp:
         pre = Path(tmp) / "preprocessed.onnx"
         quant_pre_process(str(fp32_path), str(pre), skip_symbolic_shape=True)
         quantize_static(str(pre), str(out_path), _Reader(feeds), quant_format=QuantFormat.QDQ,
                         per_channel=per_channel, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                        op_types_to_quantize=list(QUANTIZED_OPS), nodes_to_exclude=exclude,
+                        op_types_to_quantize=[*QUANTIZED_OPS, *BETWEEN_CONVOLUTIONS], nodes_to_exclude=exclude,
                         calibrate_method=CalibrationMethod.MinMax)
     quantized = onnx.load(str(out_path))
     del quantized.metadata_props[:]
@@ -151,7 +162,8 @@ def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence
     entry = quantized.metadata_props.add()
     entry.key = "epfv2.quantization"
     entry.value = json.dumps({"format": "QDQ", "weights": "int8 per-channel" if per_channel else "int8",
-                              "activations": "uint8", "ops": list(QUANTIZED_OPS), "kept_float": list(keep_float),
+                              "activations": "uint8", "ops": list(QUANTIZED_OPS),
+                              "backbone_ops": list(BETWEEN_CONVOLUTIONS), "kept_float": list(keep_float),
                               "calibration_feeds": len(feeds), "source": fp32_path.name})
     onnx.save(quantized, str(out_path))
     return QuantizedModel(path=out_path, source=fp32_path, calibration_feeds=len(feeds),
