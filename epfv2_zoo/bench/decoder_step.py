@@ -32,7 +32,6 @@ import contextlib
 import importlib
 import inspect
 import json
-import random
 import statistics
 import time
 from collections.abc import Callable, Iterator
@@ -314,27 +313,13 @@ def _grad_mode(key: str):
 
 
 def round_robin(timed: dict[str, Callable[[], object]], warmup: int, repeats: int) -> dict[str, list[float]]:
-    """Wall times (ms) of every callable, called in turn ``repeats`` times after ``warmup`` rounds, so load that
-    comes and goes on the machine hits them alike. Each round calls them in a new (seeded) random order: a call
-    right after another kind of work (an onnxruntime session, a compiled graph) finds colder caches, and in a fixed
-    order the same callable would always be the one to pay for it. The bare eager steps run under inference_mode,
-    the compiled tracker (key ``"compiled"``) under the no_grad it compiled in (the grad mode is one of its graph's
-    guards), an eager tracker (a key ending in ``" tracker"``) in no context: its ``step`` sets its own."""
-    times: dict[str, list[float]] = {k: [] for k in timed}
-    for _ in range(warmup):
-        for key, step in timed.items():
-            with _grad_mode(key):
-                step()
-    keys, order = list(timed), random.Random(0)
-    for _ in range(repeats):
-        order.shuffle(keys)
-        for key in keys:
-            step = timed[key]
-            with _grad_mode(key):
-                t0 = time.perf_counter()
-                step()
-                times[key].append((time.perf_counter() - t0) * 1e3)
-    return times
+    """:func:`~epfv2_zoo.bench.latency.interleaved_times` of the steps, each in its grad mode: the bare eager steps
+    under inference_mode, the compiled tracker (key ``"compiled"``) under the no_grad it compiled in (the grad mode
+    is one of its graph's guards), an eager tracker (a key ending in ``" tracker"``) in no context: its ``step``
+    sets its own."""
+    from epfv2_zoo.bench.latency import interleaved_times
+
+    return interleaved_times(timed, warmup, repeats, context=_grad_mode)
 
 
 @dataclass

@@ -35,6 +35,7 @@ import argparse
 import contextlib
 import json
 import platform
+import random
 import statistics
 import tempfile
 import time
@@ -110,19 +111,34 @@ class LatencyReport:
         return json.dumps(asdict(self), indent=2)
 
 
-def interleaved_median_ms(rows: dict[str, Callable[[], object]], warmup: int, repeats: int) -> dict[str, float]:
-    """Median wall time (ms) of each row over ``repeats`` calls after ``warmup`` calls, timed round-robin (one
-    call of every row per repeat), so that load from other processes on a shared machine hits every row alike."""
+def interleaved_times(rows: dict[str, Callable[[], object]], warmup: int, repeats: int,
+                      context: Callable[[str], contextlib.AbstractContextManager] | None = None,
+                      ) -> dict[str, list[float]]:
+    """Wall times (ms) of each row over ``repeats`` calls after ``warmup`` calls, timed round-robin (one call of
+    every row per repeat), so that load from other processes on a shared machine hits every row alike. Each round
+    calls the rows in a new (seeded) random order: a call right after another kind of work (an onnxruntime session,
+    a compiled graph) finds colder caches, and in a fixed order the same row would always pay for it. ``context``:
+    a context manager per row name, entered around each of its calls (e.g. a grad mode)."""
+    enter = context or (lambda _: contextlib.nullcontext())
     for _ in range(warmup):
-        for fn in rows.values():
-            fn()
-    times: dict[str, list[float]] = {name: [] for name in rows}
-    for _ in range(repeats):
         for name, fn in rows.items():
-            t0 = time.perf_counter()
-            fn()
-            times[name].append((time.perf_counter() - t0) * 1e3)
-    return {name: statistics.median(ts) for name, ts in times.items()}
+            with enter(name):
+                fn()
+    times: dict[str, list[float]] = {name: [] for name in rows}
+    names, order = list(rows), random.Random(0)
+    for _ in range(repeats):
+        order.shuffle(names)
+        for name in names:
+            with enter(name):
+                t0 = time.perf_counter()
+                rows[name]()
+                times[name].append((time.perf_counter() - t0) * 1e3)
+    return times
+
+
+def interleaved_median_ms(rows: dict[str, Callable[[], object]], warmup: int, repeats: int) -> dict[str, float]:
+    """Median wall time (ms) of each row: :func:`interleaved_times`."""
+    return {name: statistics.median(ts) for name, ts in interleaved_times(rows, warmup, repeats).items()}
 
 
 def gemm_peak_gflops(n: int = 2048, warmup: int = 2, repeats: int = 10) -> float:
