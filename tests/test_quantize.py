@@ -12,7 +12,8 @@ from epfv2_zoo.bench.evaluate import synthetic_config_of_recipe
 from epfv2_zoo.bench.quantization import streamed_metrics
 from epfv2_zoo.cli import main
 from epfv2_zoo.export.onnx_export import export_onnx
-from epfv2_zoo.export.quantize import DEFAULT_KEEP_FLOAT, calibration_feeds, quantize_export, synthetic_calibration
+from epfv2_zoo.export.quantize import (DEFAULT_KEEP_FLOAT, between_convolutions, calibration_feeds, quantize_export,
+                                       synthetic_calibration)
 from epfv2_zoo.hub import load
 
 
@@ -59,6 +60,27 @@ def test_the_int8_file_is_quantised_where_it_should_be(pair):
     assert decoder_adds and not any(reads_int8(n) for n in decoder_adds)
     with pytest.raises(ValueError, match="keep_float names no node"):
         quantize_export(fp32, fp32.with_name("x.onnx"), [{}], keep_float=["NoSuchOp"])
+
+
+def test_between_convolutions_follows_the_data_from_the_convolutions():
+    from onnx import TensorProto, helper
+
+    w = helper.make_tensor("w", TensorProto.FLOAT, [1, 1, 1, 1], [1.0])
+    nodes = [
+        helper.make_node("Conv", ["x", "w"], ["c1"], name="conv1"),
+        helper.make_node("Relu", ["c1"], ["r1"], name="relu1"),
+        helper.make_node("Identity", ["r1"], ["i1"], name="identity"),
+        helper.make_node("Conv", ["i1", "w"], ["c2"], name="conv2"),
+        helper.make_node("Add", ["c2", "i1"], ["a1"], name="residual"),  # conv + skip: int8 on both sides
+        helper.make_node("MatMul", ["a1", "m"], ["mm"], name="matmul"),  # kept float
+        helper.make_node("Add", ["mm", "a1"], ["a2"], name="after_matmul"),  # one input float: stays float
+        helper.make_node("Relu", ["a2"], ["y"], name="relu2"),
+    ]
+    graph = helper.make_graph(nodes, "g", [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, 1, 2, 2]),
+                                           helper.make_tensor_value_info("m", TensorProto.FLOAT, [2, 2])],
+                              [helper.make_tensor_value_info("y", TensorProto.FLOAT, None)], initializer=[w])
+    assert between_convolutions(graph) == {"relu1", "residual"}
+    assert between_convolutions(graph, excluded=["conv2"]) == {"relu1"}  # a float conv's output is float
 
 
 def test_int8_encoder_beside_the_float_decoder_costs_at_most_0_3_cm(pair, tmp_path):

@@ -23,14 +23,12 @@ import numpy as np
 
 #: The op types quantised (the compute); everything else stays float32, except BETWEEN_CONVOLUTIONS.
 QUANTIZED_OPS = ("Conv", "MatMul", "Gemm")
-#: Also quantised where they sit between the backbone's and the neck's convolutions (nodes under BACKBONE_SCOPES):
+#: Also quantised where every input comes from a convolution or from another such node (:func:`between_convolutions`):
 #: a float activation or residual Add there puts a DequantizeLinear before it and a QuantizeLinear after it, and
 #: those 61 conversions took a quarter of the int8 MobileNetV4-S encoder's time (docs/results/quantization.md).
-#: Quantised, onnxruntime folds the Relu into the QLinearConv and runs the Add as QLinearAdd. The decoder's Adds
-#: (its residual stream) stay float32.
-BETWEEN_CONVOLUTIONS = ("Relu", "Clip", "Add")
-#: Node-name scopes of the backbone and the neck in an exported graph (the torch module paths).
-BACKBONE_SCOPES = ("/backbone/", "/projection/")
+#: Quantised, onnxruntime folds the Relu into the QLinearConv and runs the Add as QLinearAdd. An Add fed by a float
+#: MatMul (the decoder's residual stream, a ViT backbone's blocks) stays float32.
+BETWEEN_CONVOLUTIONS = ("Relu", "Clip", "Add", "MaxPool")
 #: Kept float32 by default: the decoder's MatMuls (attention and its projections over a handful of tokens) cost the
 #: bundled model 2.6 cm MPJPE when quantised (10.94 against 8.29 cm, `epfv2 bench quantization --keep-float`); with
 #: them in float32 the change is under 0.1 cm, and the backbone's convolutions, where the FLOPs are, are int8.
@@ -99,6 +97,27 @@ def calibration_feeds(fp32_path: str | Path, sequences: Iterable[tuple[np.ndarra
     return feeds
 
 
+def between_convolutions(graph, excluded: Iterable[str] = ()) -> set[str]:
+    """Names of the :data:`BETWEEN_CONVOLUTIONS` nodes of ``graph`` (an ONNX ``GraphProto``, topologically sorted)
+    whose every data input (initializers and constants aside) is the output of a quantised ``Conv`` or of another
+    such node, following ``Identity`` nodes; nodes named in ``excluded`` are neither chosen nor passed through."""
+    excluded = set(excluded)
+    constants = {i.name for i in graph.initializer}
+    constants |= {out for n in graph.node if n.op_type == "Constant" for out in n.output}
+    int8: set[str] = set()  # tensors that would be int8 in the quantised graph
+    chosen: set[str] = set()
+    for node in graph.node:
+        data = [i for i in node.input if i and i not in constants]
+        if node.name in excluded:
+            continue
+        if node.op_type == "Conv" or (node.op_type == "Identity" and data and data[0] in int8):
+            int8.update(node.output)
+        elif node.op_type in BETWEEN_CONVOLUTIONS and data and all(i in int8 for i in data):
+            chosen.add(node.name)
+            int8.update(node.output)
+    return chosen
+
+
 class _Reader:
     """onnxruntime's ``CalibrationDataReader`` protocol over a list of feeds."""
 
@@ -145,8 +164,9 @@ def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence
     unknown = [k for k in keep_float if k not in node_names and k not in op_types]
     if unknown:
         raise ValueError(f"keep_float names no node or op type of {fp32_path.name}: {unknown}")
-    exclude = [n.name for n in source.graph.node if n.name in keep_float or n.op_type in keep_float
-               or (n.op_type in BETWEEN_CONVOLUTIONS and not any(s in n.name for s in BACKBONE_SCOPES))]
+    exclude = [n.name for n in source.graph.node if n.name in keep_float or n.op_type in keep_float]
+    between = between_convolutions(source.graph, exclude)
+    exclude += [n.name for n in source.graph.node if n.op_type in BETWEEN_CONVOLUTIONS and n.name not in between]
     with tempfile.TemporaryDirectory() as tmp:
         pre = Path(tmp) / "preprocessed.onnx"
         quant_pre_process(str(fp32_path), str(pre), skip_symbolic_shape=True)
