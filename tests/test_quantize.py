@@ -54,7 +54,9 @@ def test_the_int8_file_is_quantised_where_it_should_be(pair):
     def reads_int8(node):
         return all(producer.get(i) is not None and producer[i].op_type == "DequantizeLinear" for i in node.input)
 
-    between = [n for n in graph.graph.node if n.op_type in ("Relu", "Add") and n.name.startswith("/backbone/")]
+    between = [n for n in graph.graph.node
+               if n.op_type in ("Relu", "Add", "MaxPool") and n.name.startswith("/backbone/")]
+    assert "MaxPool" in {n.op_type for n in between}
     decoder_adds = [n for n in graph.graph.node if n.op_type == "Add" and "cross_attn" in n.name]
     assert between and all(reads_int8(n) for n in between)
     assert decoder_adds and not any(reads_int8(n) for n in decoder_adds)

@@ -146,7 +146,7 @@ def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence
         feeds: calibration input dicts (:func:`calibration_feeds`); at least one.
         per_channel: per-output-channel weight scales (recommended for convolutions).
         keep_float: node names or op types to leave in float32 (default: those of :data:`DEFAULT_KEEP_FLOAT` the
-            graph has, i.e. none in an encoder graph; () for none).
+            graph has, e.g. none in a convolutional encoder graph, a ViT encoder's MatMuls; () for none).
     """
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
@@ -164,12 +164,15 @@ def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence
     unknown = [k for k in keep_float if k not in node_names and k not in op_types]
     if unknown:
         raise ValueError(f"keep_float names no node or op type of {fp32_path.name}: {unknown}")
-    exclude = [n.name for n in source.graph.node if n.name in keep_float or n.op_type in keep_float]
-    between = between_convolutions(source.graph, exclude)
-    exclude += [n.name for n in source.graph.node if n.op_type in BETWEEN_CONVOLUTIONS and n.name not in between]
     with tempfile.TemporaryDirectory() as tmp:
         pre = Path(tmp) / "preprocessed.onnx"
         quant_pre_process(str(fp32_path), str(pre), skip_symbolic_shape=True)
+        # The nodes to leave float are named in the graph quantize_static reads (preprocessing keeps the names of the
+        # nodes it keeps, but a node it made would otherwise be missed).
+        graph = onnx.load(str(pre)).graph
+        exclude = [n.name for n in graph.node if n.name in keep_float or n.op_type in keep_float]
+        between = between_convolutions(graph, exclude)
+        exclude += [n.name for n in graph.node if n.op_type in BETWEEN_CONVOLUTIONS and n.name not in between]
         quantize_static(str(pre), str(out_path), _Reader(feeds), quant_format=QuantFormat.QDQ,
                         per_channel=per_channel, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
                         op_types_to_quantize=[*QUANTIZED_OPS, *BETWEEN_CONVOLUTIONS], nodes_to_exclude=exclude,
