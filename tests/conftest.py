@@ -40,6 +40,14 @@ def egobody3m_sample_dir() -> Path:
     return SAMPLE_SEQ_DIR
 
 
+@pytest.fixture(scope="session")
+def egobody3m_sample_dir_session() -> Path:
+    """:func:`egobody3m_sample_dir` for module- and session-scoped fixtures (e.g. one calibration shared by tests)."""
+    if not SAMPLE_SEQ_DIR.is_dir():
+        pytest.skip(f"EgoBody3M sample not found at {SAMPLE_SEQ_DIR}")
+    return SAMPLE_SEQ_DIR
+
+
 @pytest.fixture
 def egobody3m_splits_file() -> Path:
     if not SPLITS_FILE.is_file():

@@ -1,20 +1,21 @@
-"""Camera calibration from 3D-2D pairs: synthetic recovery (outliers, points behind), the real EgoBody3M sample, CLI."""
+"""Camera calibration from 3D-2D pairs: synthetic recovery (outliers, points behind, labels past a lens polynomial's
+fold), the starts' report, the real EgoBody3M sample. Held-out errors and model choice: test_calibration_heldout.py;
+the command: test_calibration_cli.py."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import pytest
 import torch
 
-from epfv2_zoo.cli import main
 from epfv2_zoo.data.egobody3m_meta import EGOBODY3M_IMAGE_SIZES, camera_correspondences, read_sequence
 from epfv2_zoo.geometry.calibration import CameraFit, FitConfig, fit_camera
 from epfv2_zoo.geometry.cameras import get_camera_model
-from epfv2_zoo.geometry.rig import Rig
 from epfv2_zoo.geometry.rotations import axis_angle_to_matrix, rotation_angle_between
-from epfv2_zoo.geometry.transforms import apply_transform, invert_transform, make_transform
+from epfv2_zoo.geometry.transforms import apply_transform, make_transform
 
 F64 = torch.float64
 W, H = 640, 480
@@ -25,6 +26,9 @@ CAMERAS = {
     "double_sphere": torch.tensor([300.0, 305.0, 322.0, 236.0, 0.6, 0.55], dtype=F64),
     "kannala_brandt": torch.tensor([280.0, 282.0, 321.0, 238.0, 0.05, -0.01, 0.002, 0.0], dtype=F64),
     "pinhole": torch.tensor([400.0, 402.0, 321.0, 238.0, -0.2, 0.05, 0.001, -0.001, 0.0], dtype=F64),
+    # The real sample's side camera (its fit), with tangential and thin-prism terms added.
+    "fisheye624": torch.tensor([241.0, 240.4, 321.5, 238.5, -0.0283, 0.1225, -0.1203, 0.0602, -0.0201, 0.0032,
+                                -0.0019, 0.0034, 1e-3, -2e-4, 8e-4, -1e-4], dtype=F64),
 }
 
 
@@ -88,7 +92,7 @@ def test_double_sphere_recovered_without_depths() -> None:
     _assert_recovered(fit, "double_sphere", 250 - k)
 
 
-@pytest.mark.parametrize("model", ["kannala_brandt", "pinhole"])
+@pytest.mark.parametrize("model", ["kannala_brandt", "pinhole", "fisheye624"])
 def test_other_models_through_the_registry(model: str) -> None:
     points, pixels, depths, k = _synthetic(model, n=150, seed=2)
     fit = fit_camera(points, pixels, W, H, model=model, depths=depths, config=FitConfig(num_starts=1))
@@ -111,39 +115,68 @@ def test_bad_input() -> None:
         fit_camera(points, pixels, W, H, model="ocam")
 
 
+def test_labels_past_the_lens_fold_are_fitted_and_reported_outside() -> None:
+    """Labels made with a polynomial past its fold (projectaria-tools projects without checks, so EgoBody3M's cam2 has
+    such labels): the fit sees them through the model's widest domain and recovers the camera; the report counts them
+    as outside the field, with the formula's (tiny) error there as the reason."""
+    cls = get_camera_model("fisheye624")
+    fold = torch.tensor([300.0, 300.0, 321.5, 238.5, -0.25, 0, 0, 0, 0, 0, 1e-3, -2e-3, 2e-3, 0, -1e-3, 0], dtype=F64)
+    limit = math.degrees(float(cls.max_angle(fold)))
+    assert 66.0 < limit < 66.3  # theta (1 - 0.25 theta^2) folds at sqrt(4 / 3) rad
+    g = torch.Generator().manual_seed(3)
+    theta = torch.rand(300, generator=g, dtype=F64) * math.radians(80)
+    phi = torch.rand(300, generator=g, dtype=F64) * 2 * math.pi
+    cam = torch.stack([theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos()], -1)
+    cam = cam * (0.2 + 1.3 * torch.rand(300, 1, generator=g, dtype=F64))
+    pixels, ok = cls.project(fold, cam, domain=cls.widest_domain(fold))
+    assert ok.all() and not cls.project(fold, cam)[1].all()
+    fit = fit_camera(apply_transform(HEADSET_FROM_CAMERA, cam), pixels, W, H, model="fisheye624", depths=cam[:, 2])
+    past = int((theta > cls.max_angle(fold)).sum())
+    r = fit.report
+    assert past == 39 and r.num_outside == past and r.num_inliers == r.num_inside == 300 - past
+    assert r.median_px < 1e-4 and r.outside_formula_median_px < 1e-4
+    assert r.inside_max_angle_deg < limit < r.outside_angles_deg[0] and r.outside_angles_deg[1] < 80.0
+    assert 0 < r.outside_on_sensor <= past  # past the fold the formula turns back towards the image centre
+    torch.testing.assert_close(fit.params, fold, rtol=0, atol=1e-4)
+    # The residuals of new points: outside ones carry the formula's error, inside ones the camera's.
+    res = fit.residuals(apply_transform(HEADSET_FROM_CAMERA, cam[:10]), pixels[:10])
+    assert torch.equal(res.inside, cls.project(fold, cam[:10])[1]) and res.errors.max() < 1e-4
+
+
+def test_every_start_is_reported() -> None:
+    """Each refined start keeps its result; a start is said to agree when its projections match the winner's."""
+    points, pixels, depths, _ = _synthetic("kannala_brandt", n=150, outlier_frac=0.0, behind=0, seed=4)
+    fit = fit_camera(points, pixels, W, H, model="kannala_brandt", depths=depths, config=FitConfig(num_starts=3))
+    r = fit.report
+    # Kannala-Brandt has one shape setting: the starts are its three best focal candidates.
+    assert r.num_starts == 3 and len({s.initial_median_px for s in r.starts}) == 3
+    assert r.starts[r.best_start].max_diff_px == 0.0
+    assert r.starts_agree and all(s.final_median_px < 0.01 for s in r.starts)
+    far = dataclasses.replace(r.starts[0], max_diff_px=2.0)
+    assert not far.agrees(r.start_agreement_px)
+    assert not dataclasses.replace(r, starts=(far,) + r.starts[1:]).starts_agree
+
+
 def test_real_egobody3m_sample(egobody3m_sample_dir: Path) -> None:
-    """A static Double Sphere camera per EgoBody3M camera reproduces the shipped projections."""
+    """FISHEYE624 reproduces the shipped projections of every EgoBody3M camera (measured: medians below 0.002 px; cam2
+    has 80 of 317 labels past its polynomial's fold at 82 deg); Double Sphere, the old default, does not."""
     frames = read_sequence(egobody3m_sample_dir)
     fits = {}
     for cam in range(4):
         points, pixels, depths = camera_correspondences(frames, cam)
-        fits[cam] = fit_camera(points, pixels, *EGOBODY3M_IMAGE_SIZES[cam], depths=depths)
-        assert fits[cam].report.median_px <= 10.0, (cam, fits[cam].report)
-    # Measured: medians 0.60 / 0.70 / 2.45 / 0.43 px (cam2's p90 is 18 px: its most oblique joints).
-    assert max(fits[c].report.median_px for c in (0, 1, 3)) < 1.5
+        fits[cam] = fit_camera(points, pixels, *EGOBODY3M_IMAGE_SIZES[cam], model="fisheye624", depths=depths)
+        r = fits[cam].report
+        assert r.median_px < 0.01 and r.p90_px < 0.01, (cam, r)
+        assert r.num_inliers == r.num_inside
+    assert [fits[c].report.num_outside for c in range(4)] == [0, 0, 80, 0]
+    r2 = fits[2].report
+    assert 82.0 < r2.inside_max_angle_deg < r2.outside_angles_deg[0] < 83.0 and r2.outside_formula_median_px < 0.01
     # Where the cameras are: cam0 left (x > 0), cam3 right, both facing outwards; cam1/cam2 face forward.
     pose = {c: f.headset_from_camera for c, f in fits.items()}
     assert pose[0][0, 3] > 0.05 and pose[3][0, 3] < -0.05
     assert pose[0][0, 2] > 0.8 and pose[3][0, 2] < -0.8  # optical axis = third rotation column
     assert pose[1][2, 2] > 0.8 and pose[2][2, 2] > 0.8
     assert pose[1][0, 3] > 0 > pose[2][0, 3]
-
-
-def test_cli_writes_a_loadable_rig(egobody3m_sample_dir: Path, tmp_path: Path, capsys) -> None:
-    out = tmp_path / "rig.json"
-    assert main(["calibrate", "egobody3m", str(egobody3m_sample_dir), "--out", str(out), "--starts", "2"]) == 0
-    captured = capsys.readouterr()
-    assert "median px" in captured.out and "cam3" in captured.out and "start 2/2" in captured.err
-    rig = Rig.load(out)
-    assert rig.camera_names == ("cam0", "cam1", "cam2", "cam3")
-    assert [(c.width, c.height) for c in rig.cameras] == [(636, 480), (1280, 1024), (1280, 1024), (636, 480)]
-    assert all(c.model == "double_sphere" for c in rig.cameras)
-    # The saved camera reproduces the pairs: project cam0's joints with the loaded spec.
-    cam = rig.cameras[0]
-    points, pixels, _ = camera_correspondences(read_sequence(egobody3m_sample_dir), 0)
-    in_cam = apply_transform(invert_transform(cam.headset_from_camera_tensor()), points)
-    uv, valid = cam.camera_model.project(cam.params_tensor(), in_cam)
-    assert valid.all() and float((uv - pixels).norm(dim=-1).median()) < 1.5
-    # A bad sequence folder is a clean error, not a traceback.
-    assert main(["calibrate", "egobody3m", str(tmp_path), "--out", str(tmp_path / "x.json")]) == 2
-    assert "no frameNNNN.json" in capsys.readouterr().err
+    points, pixels, depths = camera_correspondences(frames, 2)
+    ds = fit_camera(points, pixels, *EGOBODY3M_IMAGE_SIZES[2], model="double_sphere", depths=depths)
+    assert ds.report.p90_px > 10.0  # measured 17.6 px

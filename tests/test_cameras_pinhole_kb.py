@@ -1,7 +1,9 @@
-"""Pinhole (OpenCV radial-tangential) and Kannala-Brandt (OpenCV fisheye) camera models.
+"""Pinhole (OpenCV radial-tangential) and Kannala-Brandt (OpenCV fisheye) camera models, and the properties FISHEYE624
+(Kannala-Brandt's theta polynomial plus tangential and thin-prism terms) shares with them.
 
 Oracles: ``cv2.projectPoints`` / ``cv2.fisheye.projectPoints`` for projection, closed-form monotonic limits,
-and finite differences (``torch.autograd.gradcheck``) in float64.
+and finite differences (``torch.autograd.gradcheck``) in float64. FISHEYE624's own oracles (its published equations,
+projectaria-tools): ``tests/test_cameras_fisheye624.py``.
 """
 
 from __future__ import annotations
@@ -20,8 +22,11 @@ D = torch.float64
 PINHOLE = ("pinhole", [500.0, 510.0, 320.3, 240.7, -0.28, 0.09, 1e-3, -5e-4, -0.015])
 PINHOLE_IDEAL = ("pinhole", [400.0, 400.0, 319.5, 239.5, 0.0, 0.0, 0.0, 0.0, 0.0])
 KB = ("kannala_brandt", [300.0, 305.0, 320.2, 240.9, 0.02, -0.005, 0.001, -0.0002])
-CASES = [PINHOLE, PINHOLE_IDEAL, KB]
-IDS = ["pinhole", "pinhole_ideal", "kannala_brandt"]
+#: Strong tangential / thin-prism terms (invertible over the field, monotonic to 118 degrees), fx != fy.
+FISHEYE624 = ("fisheye624", [500.0, 480.0, 640.3, 511.6, 0.08, -0.03, 0.01, -0.002, 1e-4, -5e-6,
+                             3e-3, -2e-3, 4e-3, -1e-3, -3e-3, 2e-3])
+CASES = [PINHOLE, PINHOLE_IDEAL, KB, FISHEYE624]
+IDS = ["pinhole", "pinhole_ideal", "kannala_brandt", "fisheye624"]
 
 
 def _model(case):
@@ -231,10 +236,9 @@ def test_params_broadcast_over_cameras() -> None:
     assert torch.allclose(pixels[1], cls.project(two[1], pts[1])[0])
 
 
-@pytest.mark.parametrize("name", ["pinhole", "kannala_brandt"])
-def test_validate_params(name: str) -> None:
-    cls = get_camera_model(name)
-    good = torch.tensor((KB if name == "kannala_brandt" else PINHOLE)[1], dtype=D)
+@pytest.mark.parametrize("case", [PINHOLE, KB, FISHEYE624], ids=["pinhole", "kannala_brandt", "fisheye624"])
+def test_validate_params(case) -> None:
+    cls, good = _model(case)
     cls.validate_params(good)
     bad_fx = good.clone()
     bad_fx[0] = -1.0

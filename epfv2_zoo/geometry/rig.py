@@ -13,7 +13,7 @@ the model's ``param_names`` order, or a mapping from those names to values (all 
     channels: 1                   # image channels (1 = monochrome)
     cameras:                      # the view order V of every batch
       - name: left                # unique within the rig
-        model: pinhole            # pinhole | kannala_brandt | double_sphere | ocam
+        model: pinhole            # pinhole | kannala_brandt | fisheye624 | double_sphere | ocam
         params: {fx: 320.0, fy: 320.0, cx: 319.5, cy: 239.5, k1: -0.1, k2: 0.01, p1: 0.0, p2: 0.0, k3: 0.0}
         width: 640                # pixels
         height: 480

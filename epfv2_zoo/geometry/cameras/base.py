@@ -51,6 +51,18 @@ class CameraModel(ABC):
         return None
 
     @classmethod
+    def widest_domain(cls, params: Tensor) -> Tensor | None:
+        """A ``domain`` ``(...)`` with the parameter-dependent limit lifted to the model's fixed cap, or None (models
+        without one).
+
+        ``project(params, points, domain=widest_domain(params))`` evaluates the model's formula past the angle where
+        its polynomial folds back. A calibration fit uses it so that a point past a fold still pulls the coefficients
+        (under the model's own domain it would be invalid, with zero gradient, and could never be won back); its
+        reports use the model's own domain.
+        """
+        return None
+
+    @classmethod
     @abstractmethod
     def unproject(cls, params: Tensor, pixels: Tensor) -> tuple[Tensor, Tensor]:
         """Pixels ``(..., N, 2)`` to unit rays ``(..., N, 3)`` in the camera frame and validity ``(..., N)``."""

@@ -19,12 +19,14 @@ the monotonic domain and reproduces the pixel.
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
 import torch
 
 from epfv2_zoo.geometry.cameras.base import Tensor, register_camera_model
 from epfv2_zoo.geometry.cameras.intrinsics import FocalCentreModel, from_pixels, rescale_points, to_pixels
+from epfv2_zoo.geometry.cameras.newton import converged_2d, newton_step_2d
 from epfv2_zoo.geometry.cameras.radial import PINHOLE_MAX_ANGLE, monotonic_limit
 
 #: Points with ``Z <= Z_EPS * max(|X|, |Y|, |Z|)`` (at or behind the camera plane) are invalid.
@@ -70,15 +72,7 @@ def _distort(p: Tensor, xy: Tensor, jacobian: bool = True) -> tuple[Tensor, Tens
 
 def _newton_step(p: Tensor, xy: Tensor, target: Tensor) -> Tensor:
     """One Newton step on ``distort(xy) = target`` (``(..., N, 2)``), with a guarded 2x2 solve."""
-    value, jac = _distort(p, xy)
-    res = value - target
-    a, b, c, d = jac[..., 0, 0], jac[..., 0, 1], jac[..., 1, 0], jac[..., 1, 1]
-    det = a * d - b * c
-    tiny = torch.finfo(xy.dtype).tiny ** 0.5
-    det = torch.where(det.abs() < tiny, torch.full_like(det, tiny), det)
-    dx = (d * res[..., 0] - b * res[..., 1]) / det
-    dy = (a * res[..., 1] - c * res[..., 0]) / det
-    return xy - torch.stack([dx, dy], -1)
+    return newton_step_2d(lambda q: _distort(p, q), xy, target)
 
 
 @register_camera_model
@@ -97,6 +91,11 @@ class Pinhole(FocalCentreModel):
     def domain(cls, params: Tensor) -> Tensor:
         """:meth:`max_radius` (``project``'s validity radius, see ``CameraModel.domain``)."""
         return cls.max_radius(params)
+
+    @classmethod
+    def widest_domain(cls, params: Tensor) -> Tensor:
+        """``(...)`` ``tan(89.9 deg)``, the search cap of :meth:`max_radius` (see ``CameraModel.widest_domain``)."""
+        return torch.full(params.shape[:-1], math.tan(PINHOLE_MAX_ANGLE), dtype=params.dtype, device=params.device)
 
     @classmethod
     def project(cls, params: Tensor, points_cam: Tensor, domain: Tensor | None = None) -> tuple[Tensor, Tensor]:
@@ -128,9 +127,7 @@ class Pinhole(FocalCentreModel):
                 norm = xy.norm(dim=-1, keepdim=True)
                 xy = torch.where(norm > r_max, xy * (r_max / norm.clamp_min(1e-30)), xy)
             value, _ = _distort(p0, xy, jacobian=False)
-            eps = torch.finfo(xy.dtype).eps
-            converged = (value - t0).norm(dim=-1) <= 100.0 * eps * (1.0 + t0.norm(dim=-1))
-            valid = converged & (xy.norm(dim=-1) < r_max.squeeze(-1)) & torch.isfinite(xy).all(-1)
+            valid = converged_2d(value, t0) & (xy.norm(dim=-1) < r_max.squeeze(-1)) & torch.isfinite(xy).all(-1)
             xy = torch.where(valid.unsqueeze(-1), xy, torch.zeros_like(xy))
         xy = _newton_step(p, xy, torch.where(valid.unsqueeze(-1), target, torch.zeros_like(target)))
         rays = torch.cat([xy, torch.ones_like(xy[..., :1])], dim=-1)
