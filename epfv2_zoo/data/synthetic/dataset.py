@@ -42,6 +42,7 @@ from epfv2_zoo.data.synthetic.asf_amc import CMU_FPS
 from epfv2_zoo.data.synthetic.headset import headset_pose
 from epfv2_zoo.data.synthetic.mocap import find_motion_files, motion_library
 from epfv2_zoo.data.synthetic.motion import ACTIVITIES, Motion, all_kinds, generate_motion
+from epfv2_zoo.data.synthetic.motion_layers import LayerConfig
 from epfv2_zoo.data.synthetic.rigs import get_mount, get_rig
 from epfv2_zoo.data.synthetic.scene import get_style, sample_scene
 from epfv2_zoo.data.synthetic.sequence import render_motion
@@ -73,6 +74,9 @@ class SyntheticConfig:
             ACTIVITIES`, the default and what the bundled weights saw), ``"wide"`` (every kind of
             :func:`~epfv2_zoo.data.synthetic.motion.all_kinds`), or a comma-separated list of kinds.
         held_out_kinds: kinds left out of every split but ``held_out``, which holds only them.
+        limb_layers: blend arm and leg motion drawn independently of the activities over every procedural sequence
+            (:mod:`~epfv2_zoo.data.synthetic.motion_layers`), so the headset trajectory does not announce the limbs;
+            ``False`` (the default) is the motion the bundled ``epfv2-small-synth`` was trained on.
         motion_dir: a folder of mocap files to mix in (module docstring); ``None`` = procedural motion only.
         motion_ratio: the fraction of ``motion_splits`` sequences whose motion comes from ``motion_dir``.
         motion_splits: the splits that take motion from ``motion_dir``.
@@ -106,6 +110,7 @@ class SyntheticConfig:
     cache: bool = True
     motion_kinds: str = "classic"
     held_out_kinds: tuple[str, ...] = ()
+    limb_layers: bool = False
     motion_dir: str | None = None
     motion_ratio: float = 0.5
     motion_splits: tuple[str, ...] = ("train", "val", "unlabeled")
@@ -244,7 +249,8 @@ class SyntheticEgoDataset(Dataset):
                 motion = library.motion(rng, subject, self.cfg.sequence_length)
             else:
                 motion = generate_motion(motion_seed, self.cfg.sequence_length, subject,
-                                         activities=self.cfg.kinds_of(self.split))
+                                         activities=self.cfg.kinds_of(self.split),
+                                         layers=LayerConfig() if self.cfg.limb_layers else None)
             self._motions[index] = (subject, motion)
         return self._motions[index]
 

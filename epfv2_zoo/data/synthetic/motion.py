@@ -22,46 +22,22 @@ Everything is a deterministic function of the seed (``numpy.random.default_rng``
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 import torch
-from scipy.interpolate import CubicSpline, PchipInterpolator
 from scipy.ndimage import gaussian_filter1d
 
 from epfv2_zoo.body import EGOBODY3M_SKELETON, forward_kinematics
+import epfv2_zoo.data.synthetic.motion_kinds as motion_kinds
+from epfv2_zoo.data.synthetic.activities import ACTIVITIES, ACTIVITY_WEIGHTS, MIN_SECONDS, SEGMENTS
+from epfv2_zoo.data.synthetic.motion_layers import STANDING_KINDS, LayerConfig, add_limb_layers
+from epfv2_zoo.data.synthetic.poses import ANGLE_LIMITS, ANGLE_NAMES, IDX, SIDE_ANGLES, ramp
 from epfv2_zoo.data.synthetic.subject import PRIMITIVES, Subject, sample_subject
 
 Tensor = torch.Tensor
 
 FPS = 30.0
-ACTIVITIES = ("idle", "walk", "turn", "gesture", "reach", "crouch", "bend", "sit", "look", "kick")
-#: Probability of each activity when a segment is drawn (same order as :data:`ACTIVITIES`).
-ACTIVITY_WEIGHTS = (0.04, 0.24, 0.07, 0.14, 0.12, 0.08, 0.07, 0.07, 0.11, 0.06)
-
-_SIDE_ANGLES = ("clav_elev", "sh_flex", "sh_abd", "sh_horiz", "sh_twist", "elbow", "wrist",
-                "hip_flex", "hip_abd", "hip_rot", "knee", "ankle")
-#: Anatomical angles (degrees). Arms: flexion forward, abduction from hanging (0) to the T-pose (90),
-#: horizontal = towards the body midline; elbow/knee 0 = straight; ankle > 0 = toes down.
-ANGLE_NAMES: tuple[str, ...] = (
-    "pelvis_pitch", "pelvis_roll", "pelvis_yaw", "spine_flex", "spine_bend", "spine_twist",
-    "neck_pitch", "neck_yaw", "head_pitch", "head_yaw", "head_roll",
-) + tuple(f"{s}_{n}" for s in ("l", "r") for n in _SIDE_ANGLES)
-IDX = {n: i for i, n in enumerate(ANGLE_NAMES)}
-
-_SIDE_LIMITS = {
-    "clav_elev": (-10, 30), "sh_flex": (-50, 175), "sh_abd": (-5, 170), "sh_horiz": (-40, 100),
-    "sh_twist": (-60, 60), "elbow": (0, 145), "wrist": (-60, 60), "hip_flex": (-30, 125),
-    "hip_abd": (-20, 45), "hip_rot": (-40, 40), "knee": (0, 145), "ankle": (-35, 45),
-}
-#: Per-angle limits (degrees) applied to the *local* joint angles.
-ANGLE_LIMITS: dict[str, tuple[float, float]] = {
-    "pelvis_pitch": (-20, 50), "pelvis_roll": (-15, 15), "pelvis_yaw": (-30, 30),
-    "spine_flex": (-25, 80), "spine_bend": (-30, 30), "spine_twist": (-45, 45),
-    "neck_pitch": (-45, 50), "neck_yaw": (-50, 50), "head_pitch": (-40, 40), "head_yaw": (-40, 40),
-    "head_roll": (-20, 20),
-    **{f"{s}_{n}": lim for s in ("l", "r") for n, lim in _SIDE_LIMITS.items()},
-}
 _LOW = np.array([ANGLE_LIMITS[n][0] for n in ANGLE_NAMES], dtype=np.float64)
 _HIGH = np.array([ANGLE_LIMITS[n][1] for n in ANGLE_NAMES], dtype=np.float64)
 
@@ -114,225 +90,6 @@ class Motion:
         return [names[i] for i in self.activity.tolist()]
 
 
-# ----------------------------------------------------------------------------------- time profiles
-def _ramp(x: np.ndarray) -> np.ndarray:
-    """Smoothstep of ``x`` clipped to [0, 1] (C1 continuous)."""
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)
-
-
-def _envelope(tau: np.ndarray, dur: float, rise: float) -> np.ndarray:
-    """1 inside ``[rise, dur - rise]`` seconds, smooth ramps to 0 at ``0`` and ``dur``, 0 outside."""
-    return _ramp(tau / rise) * _ramp((dur - tau) / rise)
-
-
-def _smooth_noise(rng: np.random.Generator, tau: np.ndarray, period: float) -> np.ndarray:
-    """A smooth random curve of roughly unit amplitude: a cubic spline through uniform keys every
-    ``period`` seconds (C2 continuous)."""
-    t0, t1 = float(tau.min()) - period, float(tau.max()) + period
-    keys = np.arange(t0, t1 + period, period)
-    return CubicSpline(keys, rng.uniform(-1.0, 1.0, size=keys.shape))(tau)
-
-
-class _Pose:
-    """Angle curves of one segment: ``(n, len(ANGLE_NAMES))`` degrees, starting at the neutral stance."""
-
-    NEUTRAL = {"l_sh_abd": 8.0, "r_sh_abd": 8.0, "l_elbow": 12.0, "r_elbow": 12.0, "l_knee": 4.0,
-               "r_knee": 4.0, "l_hip_flex": 2.0, "r_hip_flex": 2.0, "head_pitch": 8.0, "spine_flex": 3.0}
-
-    def __init__(self, n: int) -> None:
-        self.a = np.zeros((n, len(ANGLE_NAMES)))
-        for k, v in self.NEUTRAL.items():
-            self.a[:, IDX[k]] = v
-
-    def add(self, name: str, value: np.ndarray | float) -> None:
-        self.a[:, IDX[name]] += value
-
-    def set(self, name: str, value: np.ndarray | float) -> None:
-        self.a[:, IDX[name]] = value
-
-    def both(self, name: str, value: np.ndarray | float) -> None:
-        self.add(f"l_{name}", value)
-        self.add(f"r_{name}", value)
-
-    def look(self, yaw: np.ndarray | float, pitch: np.ndarray | float) -> None:
-        """Gaze change shared 40 / 60 between neck and head."""
-        self.add("neck_yaw", 0.4 * yaw)
-        self.add("head_yaw", 0.6 * yaw)
-        self.add("neck_pitch", 0.4 * pitch)
-        self.add("head_pitch", 0.6 * pitch)
-
-
-# A segment function: (rng, local time in s (n,), duration s) -> (angles (n, P), turn rate rad/s (n,)).
-_SegmentFn = Callable[[np.random.Generator, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
-
-
-def _gait(p: _Pose, phase: np.ndarray, hip_amp: float, knee_amp: float, arm_amp: float) -> None:
-    """Leg swing, knee flexion in early swing, arm counter-swing and pelvis / trunk counter-rotation."""
-    for side, off in (("l", 0.0), ("r", np.pi)):
-        ph = phase + off
-        p.add(f"{side}_hip_flex", hip_amp * np.sin(ph))
-        p.add(f"{side}_knee", knee_amp * ((1.0 + np.cos(ph + 0.5)) / 2.0) ** 3)
-        p.add(f"{side}_ankle", 8.0 * ((1.0 + np.cos(ph + 1.6)) / 2.0) ** 4)  # toe-off push
-        p.add(f"{side}_sh_flex", -arm_amp * np.sin(ph))
-        p.add(f"{side}_elbow", 0.5 * arm_amp * (1.0 - np.sin(ph)) / 2.0)
-    p.add("pelvis_yaw", -0.2 * hip_amp * np.sin(phase))
-    p.add("spine_twist", 0.25 * hip_amp * np.sin(phase))
-    p.add("pelvis_roll", 2.0 * np.sin(2.0 * phase))
-
-
-def _walk(rng: np.random.Generator, tau: np.ndarray, dur: float) -> tuple[np.ndarray, np.ndarray]:
-    p = _Pose(len(tau))
-    phase = 2.0 * np.pi * rng.uniform(0.8, 1.0) * tau + rng.uniform(0, 2 * np.pi)
-    _gait(p, phase, rng.uniform(16.0, 28.0), rng.uniform(38.0, 52.0), rng.uniform(10.0, 30.0))
-    p.add("spine_flex", rng.uniform(0.0, 8.0))
-    p.look(25.0 * _smooth_noise(rng, tau, 1.5), rng.uniform(0.0, 20.0) + 8.0 * _smooth_noise(rng, tau, 1.2))
-    kind = rng.integers(3)
-    if kind == 0:
-        rate = np.zeros_like(tau)
-    elif kind == 1:
-        rate = np.full_like(tau, np.radians(rng.uniform(-45.0, 45.0)))
-    else:
-        rate = np.radians(50.0) * _smooth_noise(rng, tau, 1.5)
-    return p.a, rate
-
-
-def _turn(rng: np.random.Generator, tau: np.ndarray, dur: float) -> tuple[np.ndarray, np.ndarray]:
-    p = _Pose(len(tau))
-    _gait(p, 2.0 * np.pi * 1.0 * tau, 7.0, 28.0, 5.0)
-    rate = np.radians(rng.uniform(55.0, 100.0) * rng.choice([-1.0, 1.0])) * _envelope(tau, dur, 0.5)
-    p.look(np.degrees(rate) * 0.25, 10.0)
-    return p.a, rate
-
-
-def _idle(rng: np.random.Generator, tau: np.ndarray, dur: float) -> tuple[np.ndarray, np.ndarray]:
-    p = _Pose(len(tau))
-    p.add("pelvis_roll", 3.0 * _smooth_noise(rng, tau, 2.0))
-    p.add("spine_bend", 3.0 * _smooth_noise(rng, tau, 2.0))
-    for side in ("l", "r"):
-        p.add(f"{side}_sh_flex", 8.0 * _smooth_noise(rng, tau, 1.5))
-        p.add(f"{side}_elbow", 10.0 * (1.0 + _smooth_noise(rng, tau, 1.5)))
-    p.look(20.0 * _smooth_noise(rng, tau, 2.0), 10.0 * _smooth_noise(rng, tau, 2.0))
-    return p.a, np.zeros_like(tau)
-
-
-def _gesture(rng: np.random.Generator, tau: np.ndarray, dur: float) -> tuple[np.ndarray, np.ndarray]:
-    p = _Pose(len(tau))
-    env = _envelope(tau, dur, 0.6)
-    sides = [("l",), ("r",), ("l", "r")][rng.integers(3)]
-    for side in sides:
-        period = rng.uniform(0.4, 1.0)
-        p.add(f"{side}_sh_flex", env * (35.0 + 40.0 * _smooth_noise(rng, tau, period)))
-        p.add(f"{side}_sh_abd", env * (15.0 + 20.0 * _smooth_noise(rng, tau, period)))
-        p.add(f"{side}_sh_horiz", env * (25.0 + 30.0 * _smooth_noise(rng, tau, period)))
-        p.add(f"{side}_sh_twist", env * 25.0 * _smooth_noise(rng, tau, period))
-        p.add(f"{side}_elbow", env * (55.0 + 40.0 * _smooth_noise(rng, tau, period)))
-        p.add(f"{side}_wrist", env * 30.0 * _smooth_noise(rng, tau, period))
-    p.look(20.0 * _smooth_noise(rng, tau, 1.5), 12.0 + 10.0 * _smooth_noise(rng, tau, 1.5))
-    return p.a, np.zeros_like(tau)
-
-
-def _reach(rng: np.random.Generator, tau: np.ndarray, dur: float) -> tuple[np.ndarray, np.ndarray]:
-    p = _Pose(len(tau))
-    env = _envelope(tau, dur, min(0.8, dur / 3.0))
-    height = rng.integers(3)  # 0 low, 1 mid, 2 high
-    flex = (55.0, 90.0, 160.0)[height] + rng.uniform(-15.0, 10.0)
-    sides = [("l",), ("r",), ("l", "r")][rng.integers(3)]
-    for side in sides:
-        p.add(f"{side}_sh_flex", env * flex)
-        p.add(f"{side}_sh_horiz", env * rng.uniform(-20.0, 45.0))
-        p.add(f"{side}_elbow", env * rng.uniform(-10.0, 15.0))
-    if height == 0:
-        p.add("pelvis_pitch", env * rng.uniform(15.0, 30.0))
-        p.add("spine_flex", env * rng.uniform(20.0, 40.0))
-        bend = rng.uniform(20.0, 50.0)
-        p.both("hip_flex", env * bend)
-        p.both("knee", env * 1.6 * bend)
-    p.look(15.0 * _smooth_noise(rng, tau, 2.0), env * (35.0, 15.0, -25.0)[height])
-    return p.a, np.zeros_like(tau)
-
-
-def _crouch(rng: np.random.Generator, tau: np.ndarray, dur: float) -> tuple[np.ndarray, np.ndarray]:
-    p = _Pose(len(tau))
-    env = _envelope(tau, dur, min(0.9, dur / 3.0))
-    depth = rng.uniform(0.6, 1.0)
-    p.both("hip_flex", env * 95.0 * depth)
-    p.both("knee", env * 125.0 * depth)
-    p.add("pelvis_pitch", env * 20.0 * depth)
-    p.add("spine_flex", env * 25.0 * depth)
-    p.both("sh_flex", env * rng.uniform(20.0, 60.0))
-    p.both("elbow", env * rng.uniform(20.0, 60.0))
-    p.look(20.0 * _smooth_noise(rng, tau, 2.0), env * 20.0)
-    return p.a, np.zeros_like(tau)
-
-
-def _bend(rng: np.random.Generator, tau: np.ndarray, dur: float) -> tuple[np.ndarray, np.ndarray]:
-    p = _Pose(len(tau))
-    env = _envelope(tau, dur, min(0.9, dur / 3.0))
-    pelvis, spine = rng.uniform(20.0, 45.0), rng.uniform(25.0, 55.0)
-    p.add("pelvis_pitch", env * pelvis)
-    p.add("spine_flex", env * spine)
-    p.both("knee", env * rng.uniform(0.0, 20.0))
-    p.both("sh_flex", env * 0.9 * (pelvis + spine))  # arms hang towards the floor
-    p.add("spine_twist", env * 15.0 * _smooth_noise(rng, tau, 2.0))
-    p.look(10.0 * _smooth_noise(rng, tau, 2.0), -env * 15.0)
-    return p.a, np.zeros_like(tau)
-
-
-def _sit(rng: np.random.Generator, tau: np.ndarray, dur: float) -> tuple[np.ndarray, np.ndarray]:
-    p = _Pose(len(tau))
-    env = _envelope(tau, dur, min(1.1, dur / 3.0))
-    p.both("hip_flex", env * rng.uniform(80.0, 95.0))
-    p.both("knee", env * rng.uniform(80.0, 100.0))
-    p.add("pelvis_pitch", env * rng.uniform(-8.0, 5.0))
-    # Leaning forward while getting up and down: largest during the ramps.
-    p.add("spine_flex", 60.0 * env * (1.0 - env) + 5.0 * env)
-    p.both("sh_flex", env * rng.uniform(20.0, 45.0))
-    p.both("elbow", env * rng.uniform(40.0, 80.0))
-    p.look(25.0 * _smooth_noise(rng, tau, 2.0), 10.0 * _smooth_noise(rng, tau, 2.0))
-    return p.a, np.zeros_like(tau)
-
-
-def _look(rng: np.random.Generator, tau: np.ndarray, dur: float) -> tuple[np.ndarray, np.ndarray]:
-    p = _Pose(len(tau))
-    env = _envelope(tau, dur, 0.6)
-    yaw = env * 75.0 * _smooth_noise(rng, tau, rng.uniform(0.8, 1.6))
-    p.look(yaw, env * (5.0 + 40.0 * _smooth_noise(rng, tau, rng.uniform(0.8, 1.6))))
-    p.add("spine_twist", 0.2 * yaw)
-    return p.a, np.zeros_like(tau)
-
-
-def _kick(rng: np.random.Generator, tau: np.ndarray, dur: float) -> tuple[np.ndarray, np.ndarray]:
-    p = _Pose(len(tau))
-    kick, stand = ("l", "r") if rng.random() < 0.5 else ("r", "l")
-    env = _envelope(tau, dur, 0.5)
-    # Key poses (s, hip flexion, knee): rest, wind-up, strike, recover.
-    # The kick is over 0.8 s before the segment ends, so the cross-fade never mixes a swinging leg into
-    # the next segment (that can push a foot through the floor).
-    t0 = rng.uniform(0.5, max(0.6, dur - 1.9))
-    strength = rng.uniform(0.7, 1.0)
-    keys_t = np.array([-10.0, t0, t0 + 0.35, t0 + 0.6, t0 + 1.1, dur + 10.0])
-    hip = np.array([0.0, 0.0, -20.0, 80.0, 0.0, 0.0]) * strength
-    knee = np.array([0.0, 0.0, 85.0, 5.0, 0.0, 0.0]) * strength
-    hip_curve = PchipInterpolator(keys_t, hip)(tau)  # monotone pieces: no overshoot past the keys
-    knee_curve = PchipInterpolator(keys_t, knee)(tau)
-    p.add(f"{kick}_hip_flex", hip_curve)
-    p.add(f"{kick}_knee", knee_curve)
-    # Ankle is authored relative to a flat foot (hip - knee is added later): point the toes instead.
-    p.add(f"{kick}_ankle", knee_curve - hip_curve + 20.0 * _envelope(tau - t0 + 0.2, 1.5, 0.4))
-    p.add(f"{stand}_knee", env * 10.0)
-    p.add(f"{stand}_hip_flex", env * 5.0)
-    p.both("sh_abd", env * rng.uniform(20.0, 45.0))
-    p.add("spine_flex", -env * 8.0)
-    p.look(10.0 * _smooth_noise(rng, tau, 2.0), env * 25.0)
-    return p.a, np.zeros_like(tau)
-
-
-_SEGMENTS: dict[str, _SegmentFn] = {
-    "idle": _idle, "walk": _walk, "turn": _turn, "gesture": _gesture, "reach": _reach, "crouch": _crouch,
-    "bend": _bend, "sit": _sit, "look": _look, "kick": _kick,
-}
-_MIN_SECONDS = {"sit": 3.5, "kick": 2.6, "crouch": 2.5, "reach": 2.0, "bend": 2.5}
 
 
 # ----------------------------------------------------------------------------------- angles -> rotations
@@ -396,7 +153,7 @@ def local_rotations_from_angles(angles: np.ndarray) -> np.ndarray:
     rots[:, 9] = ax(1, g["neck_yaw"]) @ ax(0, g["neck_pitch"])
     rots[:, 0] = ax(1, g["head_yaw"]) @ ax(0, g["head_pitch"]) @ ax(2, g["head_roll"])
     for s, (clav, arm, elbow, wrist, hip, knee, ankle) in _JOINTS.items():
-        a = {n: g[f"{s}_{n}"] for n in _SIDE_ANGLES}
+        a = {n: g[f"{s}_{n}"] for n in SIDE_ANGLES}
         side = {
             clav: ax(2, a["clav_elev"]),
             arm: ax(1, -a["sh_horiz"]) @ ax(0, -a["sh_flex"]) @ ax(2, a["sh_abd"] - 90.0)
@@ -464,17 +221,13 @@ def mocap_kind_index() -> int:
 
 def all_kinds() -> tuple[str, ...]:
     """Every motion kind: the classic :data:`ACTIVITIES`, then the wider repertoire's (their activity indices)."""
-    from epfv2_zoo.data.synthetic.motion_kinds import WIDE_KINDS
-
-    return ACTIVITIES + WIDE_KINDS
+    return ACTIVITIES + motion_kinds.WIDE_KINDS
 
 
 def _catalogue() -> tuple[tuple[str, ...], tuple[float, ...], dict, dict]:
     """(names, draw weights, segment functions, minimum seconds) of every kind."""
-    from epfv2_zoo.data.synthetic import motion_kinds as wide
-
-    return (ACTIVITIES + wide.WIDE_KINDS, ACTIVITY_WEIGHTS + wide.WIDE_WEIGHTS, {**_SEGMENTS, **wide.WIDE_SEGMENTS},
-            {**_MIN_SECONDS, **wide.WIDE_MIN_SECONDS})
+    return (ACTIVITIES + motion_kinds.WIDE_KINDS, ACTIVITY_WEIGHTS + motion_kinds.WIDE_WEIGHTS,
+            {**SEGMENTS, **motion_kinds.WIDE_SEGMENTS}, {**MIN_SECONDS, **motion_kinds.WIDE_MIN_SECONDS})
 
 
 def _schedule(rng: np.random.Generator, num_frames: int,
@@ -515,8 +268,8 @@ def blend_segments(rng: np.random.Generator, num_frames: int, activities: Sequen
     extras = {k: np.zeros(num_frames) for k in EXTRAS}
     weights = []
     for k, (name, start, length) in enumerate(schedule):
-        rise = _ramp((frames - (start - half)) / _BLEND_FRAMES) if k > 0 else np.ones(num_frames)
-        fall = 1.0 - _ramp((frames - (start + length - half)) / _BLEND_FRAMES) if k < len(schedule) - 1 \
+        rise = ramp((frames - (start - half)) / _BLEND_FRAMES) if k > 0 else np.ones(num_frames)
+        fall = 1.0 - ramp((frames - (start + length - half)) / _BLEND_FRAMES) if k < len(schedule) - 1 \
             else np.ones(num_frames)
         w = rise * fall
         tau = (frames - start) / FPS
@@ -555,7 +308,7 @@ def foot_clearance(subject: Subject) -> float:
 
 
 def generate_motion(seed: int, num_frames: int = 180, subject: Subject | None = None,
-                    activities: Sequence[str] | None = None) -> Motion:
+                    activities: Sequence[str] | None = None, layers: LayerConfig | None = None) -> Motion:
     """A procedural full-body motion, deterministic from ``seed``.
 
     Args:
@@ -565,6 +318,8 @@ def generate_motion(seed: int, num_frames: int = 180, subject: Subject | None = 
         activities: the kinds to draw segments from: any of :func:`all_kinds` (default: the classic
             :data:`ACTIVITIES`, the motions the bundled weights were trained on). A set with any wider kind also
             turns on the whole-body tilt and the wider floor contacts (module :mod:`motion_kinds`).
+        layers: limb layers (:mod:`~epfv2_zoo.data.synthetic.motion_layers`: arm and leg motion the head does not
+            announce) blended over the activities; ``None`` = none (the motion the bundled weights were trained on).
 
     Returns:
         :class:`Motion` in the world frame (y-up, metres, floor ``y = 0``).
@@ -574,6 +329,10 @@ def generate_motion(seed: int, num_frames: int = 180, subject: Subject | None = 
     subject = subject if subject is not None else sample_subject(seed)
     rng = np.random.default_rng([int(seed), 7])
     angles, rate, activity, extras = blend_segments(rng, num_frames, activities)
+    if layers is not None:
+        standing = np.isin(activity, [all_kinds().index(k) for k in STANDING_KINDS])
+        # a generator of its own: the heading, start and everything else drawn after stay those of the same seed
+        angles = add_limb_layers(np.random.default_rng([int(seed), 7, 1]), angles, IDX, standing, FPS, layers)
     angles = local_angles(angles)
     local = torch.from_numpy(local_rotations_from_angles(angles))
     scales = subject.bone_scales.to(torch.float64)
@@ -581,10 +340,8 @@ def generate_motion(seed: int, num_frames: int = 180, subject: Subject | None = 
     body_positions, body_rotations = body.positions, body.global_rotations
     wide = activities is not None and any(a not in ACTIVITIES for a in activities)
     if wide:  # the wider repertoire: whole-body tilt, and the body resting on whatever touches the floor
-        from epfv2_zoo.data.synthetic.motion_kinds import WIDE_CONTACT_JOINTS
-
         body_positions, body_rotations, turn = _tilt(body_positions, body_rotations, extras["pitch"], extras["roll"])
-        contact_joints = WIDE_CONTACT_JOINTS
+        contact_joints = motion_kinds.WIDE_CONTACT_JOINTS
     else:
         contact_joints = CONTACT_JOINTS
     heading = rng.uniform(-np.pi, np.pi) + np.concatenate([[0.0], np.cumsum(rate[:-1])])
