@@ -2,7 +2,7 @@
 
 Builds a recipe's model and DataModule through the same LightningCLI parser as ``epfv2 fit`` (so ``init_from``,
 ``encoder_from`` and the view-count adaptation apply as in training), optionally loads a Lightning checkpoint's
-weights (``--ckpt``), and prints ``epfv2_zoo.train.baseline.image_probe_metrics`` on the recipe's test clips plus the
+weights (``--ckpt``), and prints ``epfv2_zoo.evaluation.baselines.image_probe_metrics`` on the recipe's test clips plus the
 mean-training-pose row. A model whose ``blank`` row is close to its ``real`` row predicts from the headset trajectory
 alone; the gap between them is what its image pathway contributes.
 
@@ -29,7 +29,7 @@ def table(rows: dict[str, dict[str, float]]) -> str:
 
 def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     from epfv2_zoo.hub.publish import read_checkpoint
-    from epfv2_zoo.train.baseline import image_probe_metrics, mean_pose_metrics
+    from epfv2_zoo.evaluation.baselines import image_probe_metrics, mean_pose_metrics
     from epfv2_zoo.train.cli import lightning_cli
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], add_help=False)

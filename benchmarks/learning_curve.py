@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> None:
                            unlabeled_sequences=0, seed=0)
 
     from epfv2_zoo.body import EGOBODY3M_SKELETON
-    from epfv2_zoo.train.baseline import mean_pose_metrics
+    from epfv2_zoo.evaluation.baselines import mean_pose_metrics
 
     baseline = mean_pose_metrics(SyntheticEgoDataset(data, "train"), SyntheticEgoDataset(data, "val"),
                                  EGOBODY3M_SKELETON, units="cm")

@@ -1,7 +1,7 @@
 """The mean-pose baseline of a recipe: the test error of predicting the mean training pose for every frame.
 
 Builds the recipe's DataModule (and model, for its skeleton and units) through the same LightningCLI parser as
-``epfv2 fit``, without training, and prints the metrics of ``epfv2_zoo.train.baseline.mean_pose_metrics`` on the
+``epfv2 fit``, without training, and prints the metrics of ``epfv2_zoo.evaluation.baselines.mean_pose_metrics`` on the
 recipe's test clips: the floor a trained model's test numbers must be read against.
 
 Run: ``.venv/bin/python benchmarks/mean_pose.py --config recipes/synthetic_small.yaml [more LightningCLI arguments]``
@@ -13,7 +13,7 @@ import sys
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
-    from epfv2_zoo.train.baseline import mean_pose_metrics
+    from epfv2_zoo.evaluation.baselines import mean_pose_metrics
     from epfv2_zoo.train.cli import lightning_cli
 
     argv = list(sys.argv[1:] if argv is None else argv)

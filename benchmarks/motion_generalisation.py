@@ -1,7 +1,7 @@
 """How far does a model get beyond its training motions? MPJPE on three synthetic test sets, beside the mean pose.
 
 For each of the given weights (a name, ``hf-hub:`` id, folder or ``.ckpt``, as ``epfv2 evaluate`` takes them) and
-the data config of ``--recipe`` (default ``synthetic_small``), measures with ``epfv2_zoo.bench.evaluate``:
+the data config of ``--recipe`` (default ``synthetic_small``), measures with ``epfv2_zoo.evaluation.synthetic``:
 
 * ``standard``: the recipe's own test split (the classic motion of the bundled weights);
 * ``in-kind``: the test split of the wide motion without the held-out kinds;
@@ -23,7 +23,7 @@ from pathlib import Path
 def main(argv: list[str] | None = None) -> dict:
     from tqdm.auto import tqdm
 
-    from epfv2_zoo.bench.evaluate import MEAN_POSE, evaluate_synthetic, synthetic_config_of_recipe, with_motion
+    from epfv2_zoo.evaluation.synthetic import MEAN_POSE, evaluate_synthetic, synthetic_config_of_recipe, with_motion
     from epfv2_zoo.commands.evaluate import load_weights
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

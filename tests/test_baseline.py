@@ -11,7 +11,7 @@ import torch
 
 from epfv2_zoo.recipes import RECIPES_DIR
 from epfv2_zoo.body import EGOBODY3M_SKELETON
-from epfv2_zoo.train.baseline import mean_pose_metrics, mean_training_pose
+from epfv2_zoo.evaluation.baselines import mean_pose_metrics, mean_training_pose
 
 REPO = Path(__file__).resolve().parents[1]
 J = EGOBODY3M_SKELETON.num_joints
@@ -84,7 +84,7 @@ class _ImageBlind(torch.nn.Module):
 def test_image_probe_tells_an_image_blind_model_from_one_that_looks():
     from epfv2_zoo.data.synthetic import SyntheticConfig, SyntheticEgoDataset
     from epfv2_zoo.models.registry import create_model
-    from epfv2_zoo.train.baseline import image_probe_metrics
+    from epfv2_zoo.evaluation.baselines import image_probe_metrics
 
     torch.manual_seed(0)
     cfg = SyntheticConfig(image_size=(64, 96), clip_len=4, stride=4, sequence_length=8, train_sequences=0,

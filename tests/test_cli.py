@@ -29,3 +29,11 @@ def test_the_selected_command_gets_its_arguments(capsys):
     assert callable(args._run)
     with pytest.raises(UsageError):  # an unselected command has no arguments of its own
         build_parser("info").parse_args(["bench", "latency"])
+
+
+def test_an_old_flag_spelling_works_with_a_one_line_notice(capsys):
+    args = build_parser("demo").parse_args(["demo", "--name", "epfv2-mnv4s"])
+    assert args.model == "epfv2-mnv4s"
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--name is deprecated" in err and "use --model" in err
+    assert build_parser("demo").parse_args(["demo", "--model", "epfv2-mnv4s"]).model == "epfv2-mnv4s"

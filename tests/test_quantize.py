@@ -8,7 +8,7 @@ import dataclasses
 import onnx
 import pytest
 
-from epfv2_zoo.bench.evaluate import synthetic_config_of_recipe
+from epfv2_zoo.evaluation.synthetic import synthetic_config_of_recipe
 from epfv2_zoo.bench.quantization import streamed_metrics
 from epfv2_zoo.cli import main
 from epfv2_zoo.export.onnx_export import export_onnx

@@ -31,7 +31,7 @@ def onnx_decoder_step(model, views: int = 4, height: int = 256, width: int = 320
     from epfv2_zoo.bench.latency import frame_inputs
     from epfv2_zoo.export.check import ort_session
     from epfv2_zoo.export.onnx_export import export_onnx
-    from epfv2_zoo.export.wrappers import make_wrapper
+    from epfv2_zoo.export.split import make_wrapper
     from epfv2_zoo.runtime import OnnxTracker
 
     rig, clip, images, pose = frame_inputs(model, views, height, width, batch)

@@ -146,7 +146,7 @@ def run_gpu_check(work: Path, steps: int = 200, sequences: int = 8, workers: int
     """The check (module docstring) in folder ``work``; on a CPU the smoke variant."""
     import dataclasses
 
-    from epfv2_zoo.bench.evaluate import synthetic_config_of_recipe
+    from epfv2_zoo.evaluation.synthetic import synthetic_config_of_recipe
     from epfv2_zoo.cli import main
     from epfv2_zoo.data.shards import ShardSource, prepare_shards
 

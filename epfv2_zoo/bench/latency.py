@@ -217,7 +217,7 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
     from epfv2_zoo.export.check import ort_session
     from epfv2_zoo.export.onnx_export import export_onnx
     from epfv2_zoo.export.quantize import calibration_feeds, quantize_export, synthetic_calibration
-    from epfv2_zoo.export.wrappers import make_wrapper
+    from epfv2_zoo.export.split import make_wrapper
     from epfv2_zoo.geometry.rig_batch import ViewProjector
     from epfv2_zoo.models.efficiency import flops_per_call
     from epfv2_zoo.runtime import OnnxTracker

@@ -175,7 +175,7 @@ def run(models: tuple[str, ...] = ("epfv2-mnv4s", "epfv2-r18"), threads: tuple[i
     import torch
 
     from epfv2_zoo.bench.cpu import describe
-    from epfv2_zoo.bench.evaluate import synthetic_config_of_recipe
+    from epfv2_zoo.evaluation.synthetic import synthetic_config_of_recipe
     from epfv2_zoo.hub import load
     from epfv2_zoo.models.registry import create_model
 

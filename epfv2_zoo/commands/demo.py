@@ -10,7 +10,7 @@
 4. Write ``demo.png`` (every view with 2D overlays, the 3D skeleton, uncertainty) and ``demo.gif`` of the first
    sequence, ``demo.rrd`` (a Rerun recording of it, when rerun-sdk is installed) and ``report.json``.
 
-``--train`` (opt-in) first trains a paper-sized model (``--name``, default ``epfv2-r18``) with its synthetic recipe
+``--train`` (opt-in) first trains a paper-sized model (``--model``, default ``epfv2-r18``) with its synthetic recipe
 for a bounded time, publishes it into the local Hugging Face cache and loads it back by name. On a CPU that shows the
 training and publishing pipeline, not a useful model: a few minutes give the ResNet-18 fewer than a hundred
 optimiser steps, and it stays near the mean-pose baseline (the command says so before it starts).
@@ -23,6 +23,7 @@ import json
 import time
 from pathlib import Path
 
+from epfv2_zoo.commands.flags import add_deprecated
 from epfv2_zoo.viz.rerun_log import INSTALL_HINT
 
 #: The weights the demo runs by default (bundled inside the package).
@@ -33,9 +34,10 @@ TRAIN_RECIPES = {"epfv2-r18": "synthetic_r18", "epfv2-mnv4s": "synthetic_mnv4s"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--name", default=None,
+    parser.add_argument("--model", default=None,
                         help=f"weights to run (default {DEFAULT_WEIGHTS}, bundled; with --train: the record to train, "
                              f"default {DEFAULT_TRAIN})")
+    add_deprecated(parser, "--name", "--model", dest="model")
     parser.add_argument("--out", default="demo_outputs", help="folder for the report, PNG and GIF")
     parser.add_argument("--sequences", type=int, default=4,
                         help="held-out test sequences of the model's recipe to stream (default 4)")
@@ -83,7 +85,7 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path) -> None
 
 def _held_out_sequences(model, count: int):
     """``(the model's recipe data config, the first ``count`` sequences of its synthetic test split)``."""
-    from epfv2_zoo.bench.evaluate import synthetic_config_of_recipe
+    from epfv2_zoo.evaluation.synthetic import synthetic_config_of_recipe
     from epfv2_zoo.data.synthetic import SyntheticEgoDataset
 
     cfg, _ = synthetic_config_of_recipe(model.hub_info.config.training.recipe or TRAIN_RECIPES[DEFAULT_TRAIN])
@@ -93,41 +95,10 @@ def _held_out_sequences(model, count: int):
     return cfg, [test.sequence(i) for i in range(count)]
 
 
-def _stream(model, seqs, blank: bool = False):
-    """Every frame of every sequence through a tracker (reset per sequence), with real or blank images (every pixel
-    set to the sequence's mean); ``(joints_headset (1, T_total, J, 3), outputs of the first sequence, seconds)``."""
-    import torch
-
-    from epfv2_zoo.models.epfv2 import EPFv2Output
-
-    joints, seconds, first = [], [], None
-    for seq in seqs:
-        images = seq.images.mean().expand_as(seq.images) if blank else seq.images
-        tracker = model.stream(seq.rig)
-        frames = []
-        for t in range(images.shape[1]):
-            start = time.perf_counter()
-            frames.append(tracker.step(images[:, t], seq.world_from_headset[:, t]))
-            seconds.append(time.perf_counter() - start)
-        if first is None:
-            first = EPFv2Output(**{k: (torch.stack([getattr(f, k) for f in frames], dim=1)
-                                       if getattr(frames[0], k) is not None else None) for k in frames[0].__dict__})
-        joints.append(torch.stack([f.joints_headset for f in frames], dim=1))
-    return torch.cat(joints, dim=1), first, seconds
-
-
-def _scores(pred, gt, valid, groups) -> dict:
-    from epfv2_zoo.metrics.functional import mpjpe, mpjve, pa_mpjpe, per_part_mpjpe
-
-    return {"mpjpe_cm": 100 * float(mpjpe(pred, gt, valid)), "mpjve_cm": 100 * float(mpjve(pred, gt, valid)),
-            "pa_mpjpe_cm": 100 * float(pa_mpjpe(pred, gt, valid)),
-            "per_part_mpjpe_cm": {k: 100 * float(v) for k, v in per_part_mpjpe(pred, gt, groups, valid).items()}}
-
-
-def _row(name: str, s: dict, parts: list[str]) -> str:
-    pa = f"{s['pa_mpjpe_cm']:9.2f}" if "pa_mpjpe_cm" in s else f"{'-':>9}"
-    return (f"  {name:<28}{s['mpjpe_cm']:7.2f}{s['mpjve_cm']:7.2f}{pa}"
-            + "".join(f"{s['per_part_mpjpe_cm'][p]:10.2f}" for p in parts))
+def _row(name: str, values: dict, parts: list[str]) -> str:
+    pa = f"{values['pa_mpjpe']:9.2f}" if "pa_mpjpe" in values else f"{'-':>9}"
+    return (f"  {name:<28}{values['mpjpe']:7.2f}{values['mpjve']:7.2f}{pa}"
+            + "".join(f"{values[f'mpjpe/{p}']:10.2f}" for p in parts))
 
 
 def _write_rrd(seq, output, model, path: Path):
@@ -146,15 +117,16 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from epfv2_zoo.data.synthetic import SyntheticEgoDataset
+    from epfv2_zoo.evaluation.baselines import mean_pose_metrics
+    from epfv2_zoo.evaluation.streamed import stream_batch, stream_probe_metrics
     from epfv2_zoo.hub import load
-    from epfv2_zoo.train.baseline import mean_training_pose
     from epfv2_zoo.viz import render_sequence, save_figure, summary_panel
     from epfv2_zoo.viz.io import predictions_from_model
 
     t_start = time.perf_counter()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    name = args.name or (DEFAULT_TRAIN if args.train else DEFAULT_WEIGHTS)
+    name = args.model or (DEFAULT_TRAIN if args.train else DEFAULT_WEIGHTS)
     if args.train:
         _train_and_publish(name, args.train_minutes, args.train_steps, out)
     model = load(name)
@@ -162,21 +134,16 @@ def run(args: argparse.Namespace) -> int:
     print(f"[demo] loaded {name} ({info.source}, {info.repo_id}@{(info.commit or '')[:12]}, sha256 "
           f"{'verified' if info.verified else 'not pinned'})")
     data_cfg, seqs = _held_out_sequences(model, args.sequences)
-    pred, first, seconds = _stream(model, seqs)
-    blank, _, _ = _stream(model, seqs, blank=True)
-    gt = torch.cat([s.joints_headset for s in seqs], dim=1)
-    valid = torch.cat([s.joint_valid for s in seqs], dim=1)
-    mean_pose = mean_training_pose(SyntheticEgoDataset(data_cfg, "train"))  # labels only: nothing is rendered
-    groups = dict(model.skeleton.part_groups)
-    rows = {name: _scores(pred, gt, valid, groups),
-            "  with blank images": _scores(blank, gt, valid, groups),
-            "mean training pose": _scores(mean_pose.expand_as(gt), gt, valid, groups)}
-    del rows["mean training pose"]["pa_mpjpe_cm"]  # a constant pose: its PA-MPJPE says nothing
-    parts = list(groups)
+    seconds: list[float] = []
+    first = stream_batch(model, seqs[0], seconds=seconds)  # the figures' sequence, each step timed
+    probes = stream_probe_metrics(model, seqs, modes=("real", "blank"), pa_mpjpe=True)
+    mean_pose = mean_pose_metrics(SyntheticEgoDataset(data_cfg, "train"), seqs, model.skeleton)  # labels only
+    rows = {name: probes["real"], "  with blank images": probes["blank"], "mean training pose": mean_pose}
+    parts = list(dict(model.skeleton.part_groups))
     latency = sorted(seconds[1:])
-    frames = gt.shape[1]
-    report = {"model": name, "rig": model.default_rig.name, "sequences": len(seqs), "frames": frames, **rows[name],
-              "baselines": {"blank images": rows["  with blank images"], "mean training pose": rows["mean training pose"]},
+    frames = sum(s.num_frames for s in seqs)
+    report = {"model": name, "rig": model.default_rig.name, "sequences": len(seqs), "frames": frames, "units": "cm",
+              "streamed": probes["real"], "baselines": {"blank images": probes["blank"], "mean training pose": mean_pose},
               "latency_ms_median": 1000 * latency[len(latency) // 2], "threads": torch.get_num_threads()}
     print(f"\n[demo] streamed {len(seqs)} held-out synthetic sequences, {frames} frames ({model.default_rig.name}, "
           f"{model.cfg.num_views} views of {model.cfg.image_size[0]}x{model.cfg.image_size[1]}); cm, headset frame")

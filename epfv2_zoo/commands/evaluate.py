@@ -30,7 +30,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--held-out-kinds", default=None,
                         help="comma list of motion kinds left out of training and making up the held_out split "
                              "(default: the recipe's)")
-    parser.add_argument("--batch-size", type=int, default=None, help="clips per forward (default: the recipe's)")
+    parser.add_argument("--limb-layers", action=argparse.BooleanOptionalAction, default=None,
+                        help="motion with (or, --no-limb-layers, without) arm and leg layers the headset does not "
+                             "announce (default: the recipe's); --no-limb-layers --motion-kinds classic is the "
+                             "standard split the bundled epfv2-small-synth was trained on")
+    parser.add_argument("--batch-size", type=int, default=None,
+                        help="sequences streamed together (default: the recipe's eval batch size)")
     parser.add_argument("--out", default=None, help="write the rows as JSON (the --metrics-file of epfv2 publish)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -56,7 +61,7 @@ def load_weights(target: str):
 
 
 def run(args: argparse.Namespace) -> int:
-    from epfv2_zoo.bench.evaluate import evaluate_synthetic, synthetic_config_of_recipe, table, with_motion
+    from epfv2_zoo.evaluation.synthetic import evaluate_synthetic, synthetic_config_of_recipe, table, with_motion
 
     model, trained_with = load_weights(args.weights)
     recipe = args.recipe or trained_with
@@ -66,15 +71,16 @@ def run(args: argparse.Namespace) -> int:
     held_out = None
     if args.held_out_kinds is not None:
         held_out = tuple(k.strip() for k in args.held_out_kinds.split(",") if k.strip())
-    data_cfg = with_motion(data_cfg, args.motion_kinds, held_out)
+    data_cfg = with_motion(data_cfg, args.motion_kinds, held_out, args.limb_layers)
     evaluation = evaluate_synthetic(model, data_cfg, recipe=recipe, test_sequences=args.test_sequences,
                                     batch_size=args.batch_size or eval_batch, progress=not args.no_progress,
                                     split=args.split)
     options = [("--recipe", args.recipe), ("--split", None if args.split == "test" else args.split),
                ("--motion-kinds", args.motion_kinds), ("--held-out-kinds", args.held_out_kinds),
                ("--test-sequences", args.test_sequences)]
+    layers = {None: [], True: ["--limb-layers"], False: ["--no-limb-layers"]}[args.limb_layers]
     evaluation.command = " ".join(["epfv2 evaluate", shlex.quote(args.weights)]
-                                  + [f"{flag} {shlex.quote(str(value))}" for flag, value in options if value])
+                                  + [f"{flag} {shlex.quote(str(value))}" for flag, value in options if value] + layers)
     print(f"{args.weights} on {evaluation.dataset}:")
     print(table(evaluation))
     if args.out:

@@ -6,7 +6,7 @@ clip length or an ALS setting; nothing forks code. The Table 1 baselines are oth
 same size (``Variant.arch``), on the same encoder, data, objective and steps. Rows and what they switch:
 
 * ``mean_pose``: no model, no training: the mean training pose predicted for every frame (the floor every trained
-  row must be read against; :mod:`epfv2_zoo.train.baseline`);
+  row must be read against; :mod:`epfv2_zoo.evaluation.baselines`);
 * ``full``: param head, causal temporal attention, projection condition, headset query, uncertainty head (EPFv2 w/o
   ALS, row 6 of Table 2; also the long-sequence row and the base-backbone row). It is also scored with blank and
   other clips' images (the image probe, :data:`IMAGE_PROBES`): the study's budget is only meaningful where the
@@ -55,7 +55,7 @@ METRICS: dict[str, str] = {"overall": "test/mpjpe", "wrists": "test/mpjpe/wrists
                            "shoulders": "test/mpjpe/shoulders", "legs": "test/mpjpe/legs", "feet": "test/mpjpe/feet",
                            "mpjve": "test/mpjve"}
 #: The image probe of the rows that ask for it (``Variant.image_probe``): the same trained weights scored with blank
-#: images and with another clip's images (:func:`epfv2_zoo.train.baseline.image_probe_metrics`); a run result stores
+#: images and with another clip's images (:func:`epfv2_zoo.evaluation.baselines.image_probe_metrics`); a run result stores
 #: them as ``"<probe>/<metric>"`` beside its own metrics.
 IMAGE_PROBES: tuple[str, ...] = ("blank", "other_clip")
 TEACHER = "teacher"

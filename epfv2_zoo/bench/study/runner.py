@@ -139,7 +139,7 @@ def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, flo
     L.Trainer(**trainer_kwargs).test(module, datamodule=test_dm, verbose=False)
     metrics = {k: float(module.last_metrics[v]) for k, v in METRICS.items()}
     if spec.image_probe:
-        from epfv2_zoo.train.baseline import image_probe_metrics
+        from epfv2_zoo.evaluation.baselines import image_probe_metrics
 
         probes = image_probe_metrics(module.model, test_dm.dataset("test"), batch_size=spec.eval_batch_size,
                                      units="cm", modes=IMAGE_PROBES)
@@ -151,9 +151,9 @@ def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, flo
 
 
 def _mean_pose_metrics(dm, eval_clip_len: int) -> dict[str, float]:
-    """The mean-training-pose baseline (:mod:`epfv2_zoo.train.baseline`) on the study's test clips, in cm."""
+    """The mean-training-pose baseline (:mod:`epfv2_zoo.evaluation.baselines`) on the study's test clips, in cm."""
     from epfv2_zoo.body import EGOBODY3M_SKELETON
-    from epfv2_zoo.train.baseline import mean_pose_metrics
+    from epfv2_zoo.evaluation.baselines import mean_pose_metrics
 
     test_cfg = dataclasses.replace(dm.config, clip_len=eval_clip_len, stride=eval_clip_len, unlabeled_sequences=0)
     test = type(dm)(config=test_cfg, batch_size=1).dataset("test")

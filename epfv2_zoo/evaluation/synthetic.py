@@ -2,12 +2,12 @@
 
 For a model and the synthetic data config of its recipe (:func:`synthetic_config_of_recipe`), :func:`evaluate_synthetic`
 measures on the test split, or on the ``held_out`` split of motion kinds the training split never contains
-(cm, headset frame):
+(cm, headset frame), every sequence streamed frame by frame through ``model.stream()`` as a headset runs it:
 
 * the model with its own images (MPJPE, MPJVE, PA-MPJPE, per part, uncertainty calibration);
-* the image probes (``epfv2_zoo.train.baseline.image_probe_metrics``): every pixel set to the clip's mean intensity
-  ("blank images") and another clip's images; a model whose blank row equals its real row predicts from the headset
-  trajectory alone;
+* the image probes (:mod:`epfv2_zoo.evaluation.streamed`): every pixel set to the sequence's mean intensity
+  ("blank images") and another sequence's images; a model whose blank row equals its real row predicts from the
+  headset trajectory alone;
 * the mean training pose (no input at all), from the training split's labels (nothing is rendered).
 
 ``epfv2 evaluate`` prints these rows and writes them as the ``--metrics-file`` that ``epfv2 publish`` puts on the card.
@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from epfv2_zoo.evaluation.baselines import mean_pose_metrics
+from epfv2_zoo.evaluation.streamed import stream_probe_metrics
 from epfv2_zoo.metrics.report import BASELINE_ROWS, report_ids
 
 SYNTHETIC_DATAMODULE = "epfv2_zoo.train.data.SyntheticDataModule"
@@ -66,9 +68,12 @@ def synthetic_config_of_recipe(recipe: str | Path) -> tuple[Any, int]:
     return SyntheticConfig(**(init.get("config") or {})), int(init.get("eval_batch_size", 8))
 
 
-def with_motion(data_cfg: Any, motion_kinds: str | None = None, held_out_kinds: tuple[str, ...] | None = None) -> Any:
-    """``data_cfg`` with another motion repertoire and held-out kinds (``None`` keeps the config's)."""
+def with_motion(data_cfg: Any, motion_kinds: str | None = None, held_out_kinds: tuple[str, ...] | None = None,
+                limb_layers: bool | None = None) -> Any:
+    """``data_cfg`` with another motion repertoire, held-out kinds or limb layers (``None`` keeps the config's)."""
     changes: dict[str, Any] = {}
+    if limb_layers is not None:
+        changes["limb_layers"] = bool(limb_layers)
     if motion_kinds is not None:
         changes["motion_kinds"] = motion_kinds
     if held_out_kinds is not None:
@@ -79,7 +84,8 @@ def with_motion(data_cfg: Any, motion_kinds: str | None = None, held_out_kinds: 
 def evaluate_synthetic(model: Any, data_cfg: Any, *, recipe: str | None = None, test_sequences: int | None = None,
                        batch_size: int = 8, units: str = "cm", progress: bool = True,
                        split: str = "test") -> Evaluation:
-    """Measure ``model`` (an ``EPFv2``) on the synthetic ``split`` of ``data_cfg`` (module docstring).
+    """Measure ``model`` (an ``EPFv2`` or a Table 1 baseline) on the synthetic ``split`` of ``data_cfg``, every
+    sequence streamed frame by frame (:mod:`epfv2_zoo.evaluation.streamed`; module docstring).
 
     Args:
         model: the network (put in eval mode for the measurement, restored after).
@@ -87,13 +93,12 @@ def evaluate_synthetic(model: Any, data_cfg: Any, *, recipe: str | None = None, 
             (:func:`with_motion` to change its motion repertoire).
         recipe: the recipe's name, for the dataset description.
         test_sequences: evaluate on the first N sequences of the split only (default: the config's).
-        batch_size: clips per forward.
+        batch_size: sequences stepped together.
         units: "cm" (EgoBody3M convention) or "mm".
-        progress: show a progress bar over the batches.
+        progress: show a progress bar over the probes and batches.
         split: ``"test"`` or ``"held_out"`` (needs ``data_cfg.held_out_kinds``).
     """
     from epfv2_zoo.data.synthetic import SyntheticEgoDataset
-    from epfv2_zoo.train.baseline import image_probe_metrics, mean_pose_metrics
 
     if split not in ("test", "held_out"):
         raise ValueError(f"split must be 'test' or 'held_out', got {split!r}")
@@ -102,20 +107,22 @@ def evaluate_synthetic(model: Any, data_cfg: Any, *, recipe: str | None = None, 
     if split == "held_out" and not data_cfg.held_out_sequences:
         data_cfg = dataclasses.replace(data_cfg, held_out_sequences=data_cfg.test_sequences)
     if test_sequences is not None:
-        if not 1 <= test_sequences:
-            raise ValueError(f"test_sequences must be >= 1, got {test_sequences}")
+        if not 2 <= test_sequences:
+            raise ValueError(f"test_sequences must be >= 2 (the other-sequence image probe pairs them), got "
+                             f"{test_sequences}")
         data_cfg = dataclasses.replace(data_cfg, **{f"{split}_sequences": test_sequences})
     test, train = SyntheticEgoDataset(data_cfg, split), SyntheticEgoDataset(data_cfg, "train")
+    sequences = [test.sequence(i) for i in range(test.num_sequences)]
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         def bar(it):
-            return tqdm(it, desc="evaluate", unit="batch", leave=False)
-    rows = image_probe_metrics(model, test, batch_size=batch_size, units=units, pa_mpjpe=True,
-                               uncertainty=model.uncertainty_head is not None, progress=bar)
-    mean_pose = mean_pose_metrics(train, test, model.skeleton, units=units)
-    base = {BLANK: rows["blank"], OTHER: rows["other_clip"], MEAN_POSE: mean_pose}
+            return tqdm(it, desc="evaluate (streamed)", unit="batch", leave=False)
+    rows = stream_probe_metrics(model, sequences, units=units, pa_mpjpe=True, batch_size=batch_size,
+                                uncertainty=getattr(model, "uncertainty_head", None) is not None, progress=bar)
+    mean_pose = mean_pose_metrics(train, sequences, model.skeleton, units=units)
+    base = {BLANK: rows["blank"], OTHER: rows["other"], MEAN_POSE: mean_pose}
     n = data_cfg.num_sequences(split)
     kinds = data_cfg.kinds_of(split)
     if split == "held_out":
@@ -125,9 +132,12 @@ def evaluate_synthetic(model: Any, data_cfg: Any, *, recipe: str | None = None, 
     else:
         motion = f"{data_cfg.motion_kinds} motion" + (
             f" without {', '.join(data_cfg.held_out_kinds)}" if data_cfg.held_out_kinds else "") + ", "
-    dataset = (f"the synthetic rig's {split} split ({n} held-out subjects and motions, {motion}{len(test)} clips "
-               f"of {data_cfg.clip_len} frames at {data_cfg.image_size[0]}x{data_cfg.image_size[1]}, data seed "
-               f"{data_cfg.seed}" + (f", recipe {recipe}" if recipe else "") + "), headset frame")
+    if data_cfg.limb_layers:
+        motion += "limb layers, "
+    dataset = (f"the synthetic rig's {split} split ({n} held-out subjects and motions, {motion}streamed frame by "
+               f"frame, {n} sequences of {data_cfg.sequence_length} frames at {data_cfg.image_size[0]}x"
+               f"{data_cfg.image_size[1]}, data seed {data_cfg.seed}" + (f", recipe {recipe}" if recipe else "")
+               + "), headset frame")
     return Evaluation(dataset=dataset, values=report_ids(rows["real"]),
                       baselines={k: {i: v for i, v in report_ids(r).items() if i in BASELINE_IDS}
                                  for k, r in base.items()}, units=units, split=split)
