@@ -16,7 +16,8 @@ from epfv2_zoo.cli import main
 from epfv2_zoo.export import check_export, export_onnx, ort_session
 from epfv2_zoo.export.inputs import default_export_rig
 from epfv2_zoo.export.onnx_export import example_inputs
-from epfv2_zoo.export.wrappers import make_wrapper, project_to_views_static
+from epfv2_zoo.export.split import make_wrapper
+from epfv2_zoo.export.wrappers import project_to_views_static
 from epfv2_zoo.geometry.rig import EXAMPLE_RIG_PATH, Rig, project_to_views
 
 

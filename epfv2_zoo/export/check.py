@@ -25,7 +25,8 @@ import torch
 from epfv2_zoo.export import PER_FRAME
 from epfv2_zoo.export.inputs import ClipInputs, random_clip, synthetic_clip
 from epfv2_zoo.export.onnx_export import ExportedModel, default_subject
-from epfv2_zoo.export.wrappers import StreamExportWrapper, make_wrapper
+from epfv2_zoo.export.split import make_wrapper
+from epfv2_zoo.export.wrappers import StreamExportWrapper
 from epfv2_zoo.models.epfv2 import EPFv2
 
 Tensor = torch.Tensor

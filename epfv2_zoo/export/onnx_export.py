@@ -21,7 +21,8 @@ import torch
 
 from epfv2_zoo.export import MODES, PER_FRAME
 from epfv2_zoo.export.inputs import random_clip
-from epfv2_zoo.export.wrappers import StreamExportWrapper, make_wrapper
+from epfv2_zoo.export.split import make_wrapper
+from epfv2_zoo.export.wrappers import StreamExportWrapper
 from epfv2_zoo.geometry.rig import Rig
 from epfv2_zoo.models.streaming import check_rig_fits
 from epfv2_zoo.models.epfv2 import EPFv2

@@ -20,7 +20,7 @@ import inspect
 
 import torch
 
-from epfv2_zoo.export.wrappers import StreamExportWrapper, _ExportWrapper
+from epfv2_zoo.export.wrappers import ClipExportWrapper, StreamExportWrapper, _ExportWrapper
 from epfv2_zoo.geometry.rig import Rig, RigBatch
 from epfv2_zoo.models.epfv2 import EPFv2
 
@@ -107,3 +107,13 @@ class DecoderExportWrapper(StreamExportWrapper):
     def forward(self, *inputs: Tensor) -> tuple[Tensor, ...]:
         features, pose, rig, subject, rest = self._split(inputs)
         return self._step(None, pose, rig, subject, rest, validate=False, features=(features[:, None], self.pos))
+
+
+def make_wrapper(model: EPFv2, rig: Rig | RigBatch, mode: str) -> _ExportWrapper:
+    """The wrapper for ``mode`` ``"clip"``, ``"stream"`` (:mod:`epfv2_zoo.export.wrappers`), ``"encoder"`` or
+    ``"decoder"`` (this module), in eval mode."""
+    wrappers = {w.mode: w for w in (ClipExportWrapper, StreamExportWrapper, EncoderExportWrapper,
+                                    DecoderExportWrapper)}
+    if mode not in wrappers:
+        raise ValueError(f"mode must be one of {sorted(wrappers)}, got {mode!r}")
+    return wrappers[mode](model, rig).eval()

@@ -270,15 +270,3 @@ class StreamExportWrapper(_ExportWrapper):
                                                      **step_kwargs)
         pose_out = [t[:, 0] for t in self._flatten(out)]
         return tuple(pose_out + self.state_to_tensors(new_state))
-
-
-def make_wrapper(model: EPFv2, rig: Rig | RigBatch, mode: str) -> _ExportWrapper:
-    """The wrapper for ``mode`` ``"clip"``, ``"stream"``, ``"encoder"`` or ``"decoder"`` (in eval mode; the last two:
-    :mod:`epfv2_zoo.export.split`)."""
-    from epfv2_zoo.export.split import DecoderExportWrapper, EncoderExportWrapper
-
-    wrappers = {w.mode: w for w in (ClipExportWrapper, StreamExportWrapper, EncoderExportWrapper,
-                                    DecoderExportWrapper)}
-    if mode not in wrappers:
-        raise ValueError(f"mode must be one of {sorted(wrappers)}, got {mode!r}")
-    return wrappers[mode](model, rig).eval()
