@@ -17,7 +17,7 @@ import torch
 from huggingface_hub import constants, scan_cache_dir
 
 import epfv2_zoo
-from epfv2_zoo.bench.evaluate import evaluate_synthetic, synthetic_config_of_recipe
+from epfv2_zoo.evaluation.synthetic import evaluate_synthetic, synthetic_config_of_recipe
 from epfv2_zoo.hub import HashMismatchError, RepoFormatError, get_record, load
 from epfv2_zoo.hub.bundled import WEIGHTS_DIR, bundled_folder, install_bundled
 from epfv2_zoo.hub.local_repo import file_sha256, folder_commit, repo_cache_folder
@@ -64,6 +64,11 @@ def test_bundled_folder_matches_its_record_and_is_small(name):
     for key, value in repo.metrics.values.items():
         assert f"| {key} |" in card and f"{value:.2f}" in card
     assert "blank images" in card and "mean training pose" in card and "epfv2 fit --config synthetic_heatmap" in card
+
+
+def test_the_bundled_weights_keep_the_wheel_small():
+    total = sum(p.stat().st_size for p in WEIGHTS_DIR.rglob("*") if p.is_file())
+    assert total < 30 * 2**20  # the wheel (compressed) stays under 40 MB with the rest of the package
 
 
 def test_load_on_an_empty_cache_offline_goes_through_the_hub_cache(empty_cache):
@@ -121,13 +126,13 @@ def test_evaluate_command_writes_the_publishable_metrics_file(empty_cache, tmp_p
     from epfv2_zoo.cli import main
 
     out = tmp_path / "metrics.json"
-    assert main(["evaluate", NAME, "--test-sequences", "1", "--no-progress", "--out", str(out)]) == 0
+    assert main(["evaluate", NAME, "--test-sequences", "2", "--no-progress", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "| this model (its own images) |" in printed and "| mean training pose |" in printed
     data = json.loads(out.read_text())
-    assert data["command"] == f"epfv2 evaluate {NAME} --test-sequences 1" and data["split"] == "test"
+    assert data["command"] == f"epfv2 evaluate {NAME} --test-sequences 2" and data["split"] == "test"
     assert set(data["baselines"]) == {"blank images", "another clip's images", "mean training pose"}
-    assert "1 held-out subjects" in data["dataset"] and not any(k.endswith("_expected") for k in data["values"])
+    assert "2 held-out subjects" in data["dataset"] and "streamed frame by frame" in data["dataset"] and not any(k.endswith("_expected") for k in data["values"])
 
 
 def test_evaluate_on_held_out_motion_kinds(empty_cache, tmp_path, capsys):
@@ -135,12 +140,12 @@ def test_evaluate_on_held_out_motion_kinds(empty_cache, tmp_path, capsys):
 
     out = tmp_path / "held_out.json"
     argv = ["evaluate", NAME, "--split", "held_out", "--motion-kinds", "wide", "--held-out-kinds", "crawl,jump",
-            "--test-sequences", "1", "--no-progress", "--out", str(out)]
+            "--test-sequences", "2", "--no-progress", "--out", str(out)]
     assert main(argv) == 0
     data = json.loads(out.read_text())
     assert data["split"] == "held_out" and "motion kinds crawl, jump only" in data["dataset"]
     assert data["command"] == (f"epfv2 evaluate {NAME} --split held_out --motion-kinds wide "
-                               "--held-out-kinds crawl,jump --test-sequences 1")
+                               "--held-out-kinds crawl,jump --test-sequences 2")
     # the bundled model never saw crawling or jumping, and still beats the mean training pose on them
     assert data["values"]["mpjpe"] < data["baselines"]["mean training pose"]["mpjpe"]
     capsys.readouterr()

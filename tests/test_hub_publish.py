@@ -89,6 +89,26 @@ def test_checkpoint_validation_metrics_never_reach_the_card(checkpoint, tmp_path
     assert folder.config.metrics.values == {} and "Not yet measured" in (folder.path / "README.md").read_text()
 
 
+def test_a_published_folder_republishes_with_new_metrics(checkpoint, tmp_path):
+    """`epfv2 publish FOLDER`: the same weights, rig and run config, the card's numbers replaced."""
+    from epfv2_zoo.hub import publish_checkpoint
+    from epfv2_zoo.hub.errors import RepoFormatError
+
+    ckpt, _ = checkpoint
+    with pytest.warns(UserWarning, match="teacher"):
+        first = publish_checkpoint(ckpt, tmp_path / "a", "x", training_data="t")
+    (tmp_path / "m.json").write_text(json.dumps(METRICS))
+    assert main(["publish", str(first.path), "--name", "x", "--repo-id", "me/x", "--out", str(tmp_path / "b"),
+                 "--metrics-file", str(tmp_path / "m.json"), "--training-data", "t"]) == 0
+    again = json.loads((tmp_path / "b" / "config.json").read_text())
+    assert again["metrics"] == METRICS and again["model"] == json.loads((first.path / "config.json").read_text())["model"]
+    for f in ("model.safetensors", "rig.json"):
+        assert file_sha256(tmp_path / "b" / f) == first.sha256[f], f
+    (first.path / "rig.json").unlink()
+    with pytest.raises(RepoFormatError, match="rig.json missing"):
+        publish_checkpoint(first.path, tmp_path / "c", "x", training_data="t")
+
+
 def test_dinov3_teacher_gives_the_student_dinov3_terms(checkpoint, tmp_path):
     from epfv2_zoo.hub import publish_checkpoint
 

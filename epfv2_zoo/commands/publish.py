@@ -15,7 +15,8 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("checkpoint", help="Lightning checkpoint written by `epfv2 fit` (.ckpt)")
+    parser.add_argument("checkpoint", help="Lightning checkpoint written by `epfv2 fit` (.ckpt), or a published repo "
+                                           "folder to republish (e.g. with --metrics-file of a new measurement)")
     parser.add_argument("--name", required=True, help="weight name (a record in model_cards/, or your own)")
     parser.add_argument("--repo-id", required=True, help="Hub repo id ORG/NAME")
     parser.add_argument("--out", default=None, help="output folder (default: ./published/NAME)")

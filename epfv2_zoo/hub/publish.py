@@ -35,7 +35,7 @@ from epfv2_zoo.hub.records import (
     load_records,
 )
 from epfv2_zoo.hub.repo_config import LicenseInfo, MetricsInfo, RepoConfig, TrainingInfo, architecture_of
-from epfv2_zoo.hub.weights import load_state_checked, save_weights
+from epfv2_zoo.hub.weights import load_state_checked, read_weights, save_weights
 
 CARD_FILE = "README.md"
 #: The LightningCLI config of the training run, uploaded beside the weights as the card's provenance (optional).
@@ -112,6 +112,23 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
         raise RepoFormatError(f"{path}: epfv2.run_config must be YAML text, got {type(run_config).__name__}")
     return Checkpoint(state_dict=state, model_config=cfg, rig=rig, metrics={k: float(v) for k, v in metrics.items()},
                       recipe=meta["recipe"], dropped_teacher_keys=teacher, run_config=run_config)
+
+
+def read_repo_folder(path: str | Path) -> Checkpoint:
+    """A published repo folder (``config.json``, ``model.safetensors``, ``rig.json``, optional ``config.yaml``) read
+    as a :class:`Checkpoint`, so that :func:`publish_checkpoint` republishes it (e.g. with re-measured metrics).
+    :class:`RepoFormatError` when a file is missing or unreadable."""
+    from epfv2_zoo.geometry.rig import Rig
+
+    folder = Path(path)
+    missing = [f for f in REPO_FILES if not (folder / f).is_file()]
+    if missing:
+        raise RepoFormatError(f"{folder} is not a published repo folder: {', '.join(missing)} missing")
+    repo = RepoConfig.load(folder / "config.json")
+    run_config = folder / RUN_CONFIG_FILE
+    return Checkpoint(state_dict=read_weights(folder / "model.safetensors"), model_config=repo.model,
+                      rig=Rig.load(folder / "rig.json"), recipe=repo.training.recipe,
+                      run_config=run_config.read_text() if run_config.is_file() else None)
 
 
 def as_metrics_info(metrics: MetricsInfo | dict[str, float] | None, dataset: str | None = None,
@@ -200,7 +217,8 @@ def publish_checkpoint(checkpoint: str | Path, out_dir: str | Path, name: str, *
                        metrics_command: str | None = None, training_data: str | None = None,
                        teacher: str | None = None, repo_id: str | None = None, bundle: bool = False,
                        run_config: str | None = None) -> PublishedFolder:
-    """Write the repo folder of a training checkpoint (the student only; see :func:`read_checkpoint`).
+    """Write the repo folder of a training checkpoint (the student only; see :func:`read_checkpoint`), or of a
+    published repo folder (:func:`read_repo_folder`: republished, e.g. with re-measured ``metrics``).
 
     ``metrics`` (e.g. ``epfv2 evaluate --out``'s file) go on the card; the checkpoint's own metrics (the run's last
     validation) never do. ``rig`` replaces its rig (required when the checkpoint has none). Other arguments:
@@ -209,7 +227,7 @@ def publish_checkpoint(checkpoint: str | Path, out_dir: str | Path, name: str, *
     from epfv2_zoo.hub.repo_config import inference_config
     from epfv2_zoo.models.build import build_epfv2
 
-    ckpt = read_checkpoint(checkpoint)
+    ckpt = read_repo_folder(checkpoint) if Path(checkpoint).is_dir() else read_checkpoint(checkpoint)
     rig = rig if rig is not None else ckpt.rig
     if rig is None:
         raise ValueError(f"{checkpoint} records no rig: pass the rig it was trained with (--rig FILE)")

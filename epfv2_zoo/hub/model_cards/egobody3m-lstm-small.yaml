@@ -6,9 +6,9 @@ architecture: egobody3m-lstm-small
 # offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
 repo_id: epfv2-zoo/egobody3m-lstm-small
-revision: 8bd08b1af85d09f941be135bc9aa969e548c3fa9
+revision: 8b2e9d3ee38d4b9f1160c68079c032a56c626697
 files:
-  config.json: 4e4245deb208f0b6f18f4b16404f6c3a10ff4e96e234474d10bc55591e193ec4
+  config.json: ed103fd04421b7f91ea3a39a8738750952199427c629ca4871f1a38fb5ed8ef5
   model.safetensors: 3c93aa5af4cb2bd4c63e9aa28867515b9290f9d0dcc6b60d2e7b9eb82f62c1ca
   rig.json: 346345a664d97a86cb5d8bb2d903fdc2a319e982df7b880d2b4949e10e519e26
 rig: synthetic_egobody3m
@@ -32,15 +32,15 @@ limitations: 'A baseline for comparison, not a model to deploy. Trained on the s
   fine-tuning. Its accuracy is that of a 9-minute CPU run (both stages), far from the paper''s EgoBody3M numbers. Not for
   safety-critical use.'
 metrics:                         # measured by metrics_command; equal to config.json's (a test checks it)
-  mpjpe: 11.308517263379416
-  mpjve: 1.594649476081706
-  pa_mpjpe: 6.842297632337694
-  mpjpe_wrists: 19.14083666851642
-  mpjpe_shoulders: 3.606536793191098
-  mpjpe_legs: 9.520722142771534
-  mpjpe_feet: 20.32165822837177
-metrics_dataset: "the synthetic rig's test split (8 held-out subjects and motions, 32 clips of 8 frames at 64x96, data seed 0, recipe synthetic_lstm_small), headset frame"
-metrics_command: "epfv2 evaluate runs/synthetic_lstm_small/checkpoints/last.ckpt"
+  mpjpe: 11.688651252188016
+  mpjve: 1.4905424064652277
+  pa_mpjpe: 6.918889628065683
+  mpjpe_wrists: 19.517846044978903
+  mpjpe_shoulders: 3.538290826533442
+  mpjpe_legs: 9.800816765794549
+  mpjpe_feet: 21.355049704022854
+metrics_dataset: "the synthetic rig's test split (8 held-out subjects and motions, streamed frame by frame, 8 sequences of 32 frames at 64x96, data seed 0, recipe synthetic_lstm_small), headset frame"
+metrics_command: "epfv2 evaluate egobody3m-lstm-small"
 reproduce:
   - epfv2 fit --config synthetic_heatmap     # stage 1: heatmap pre-training of the encoder
   - epfv2 fit --config synthetic_lstm_small  # stage 2: the LSTM model on the frozen encoder

@@ -6,9 +6,9 @@ architecture: epfv1-small
 # offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
 repo_id: epfv2-zoo/epfv1-small
-revision: db00dfab01fcce40494d79bc2e20feb52096030f
+revision: e407c40f823cb23634166436fa6c0b24aa49fed0
 files:
-  config.json: 5eaf22387c5bb36841fba168908130b3ad5c435d803c36c6c6746d7df751706f
+  config.json: 7150017e1a5bd2693a46d787473834b79bef828ac5b75adac2c26663a6c4410b
   model.safetensors: 1fd1367793aa585ced17838bbe5d41199a1182b6bf193f4f4bf7d0422ff22d89
   rig.json: 346345a664d97a86cb5d8bb2d903fdc2a319e982df7b880d2b4949e10e519e26
 rig: synthetic_egobody3m
@@ -33,14 +33,14 @@ limitations: 'A baseline for comparison, not a model to deploy. Trained on the s
   safety-critical use.'
 metrics:                         # measured by metrics_command; equal to config.json's (a test checks it)
   mpjpe: 12.19943008309615
-  mpjve: 1.7792286896853755
-  pa_mpjpe: 7.4774540936805325
+  mpjve: 1.7870146505380098
+  pa_mpjpe: 7.477454093680534
   mpjpe_wrists: 19.28629416477804
-  mpjpe_shoulders: 3.627564706057148
+  mpjpe_shoulders: 3.6275647060571488
   mpjpe_legs: 11.21598344610919
   mpjpe_feet: 21.771145342984298
-metrics_dataset: "the synthetic rig's test split (8 held-out subjects and motions, 32 clips of 8 frames at 64x96, data seed 0, recipe synthetic_epfv1_small), headset frame"
-metrics_command: "epfv2 evaluate runs/synthetic_epfv1_small/checkpoints/last.ckpt"
+metrics_dataset: "the synthetic rig's test split (8 held-out subjects and motions, streamed frame by frame, 8 sequences of 32 frames at 64x96, data seed 0, recipe synthetic_epfv1_small), headset frame"
+metrics_command: "epfv2 evaluate epfv1-small"
 reproduce:
   - epfv2 fit --config synthetic_heatmap      # stage 1: heatmap pre-training of the encoder
   - epfv2 fit --config synthetic_epfv1_small  # stage 2: EPFv1 on the frozen encoder

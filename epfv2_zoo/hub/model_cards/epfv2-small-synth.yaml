@@ -6,9 +6,9 @@ architecture: epfv2-small
 # offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
 repo_id: epfv2-zoo/epfv2-small-synth
-revision: 309cb88871faf6258e3ea5357d00fa96193574bf
+revision: cda6aa88cee3a885c71e87a288712338f9f98640
 files:
-  config.json: aa8bd7eed69cbb7eea2bf71078e756c5b3b1f6913d5ec3ab7023b5fbe1be6649
+  config.json: 409d9017019880bb37eda21ef173b4fa73e9eb57ba89af249674dcd133ae7714
   model.safetensors: a4e9a3d19e3f4136bca9886b3d165abcc59dbe2b439489be1f45dd6b793dcded
   rig.json: 346345a664d97a86cb5d8bb2d903fdc2a319e982df7b880d2b4949e10e519e26
 rig: synthetic_egobody3m
@@ -33,18 +33,18 @@ limitations: 'Trained on the synthetic rig only: it has never seen a real person
   needs its own rig file and fine-tuning. Its accuracy is that of a 7-minute CPU run, far from the paper''s EgoBody3M
   numbers. Not for safety-critical use.'
 metrics:                         # measured by metrics_command; equal to config.json's (a test checks it)
-  mpjpe: 8.32859944406791
-  mpjve: 1.0958726569848194
-  pa_mpjpe: 6.6197034538668555
-  mpjpe_wrists: 16.087799340131973
-  mpjpe_shoulders: 3.126033223032082
-  mpjpe_legs: 7.574173596053763
-  mpjpe_feet: 13.455586686309701
-  nll: -6.348424378306185
-  coverage_1sigma: 0.26577524038461536
-  coverage_2sigma: 0.5609975961538461
-metrics_dataset: "the synthetic rig's test split (8 held-out subjects and motions, 32 clips of 8 frames at 64x96, data seed 0, recipe synthetic_small), headset frame"
-metrics_command: "epfv2 evaluate runs/synthetic_small/checkpoints/last.ckpt"
+  mpjpe: 8.285852825583353
+  mpjve: 1.0832274269077722
+  pa_mpjpe: 6.62042473717393
+  mpjpe_wrists: 16.052994663895515
+  mpjpe_shoulders: 3.1147220003669527
+  mpjpe_legs: 7.53234845659213
+  mpjpe_feet: 13.37890422983959
+  nll: -6.360628884477891
+  coverage_1sigma: 0.267578125
+  coverage_2sigma: 0.5637019230769231
+metrics_dataset: "the synthetic rig's test split (8 held-out subjects and motions, streamed frame by frame, 8 sequences of 32 frames at 64x96, data seed 0, recipe synthetic_small), headset frame"
+metrics_command: "epfv2 evaluate epfv2-small-synth"
 reproduce:
   - epfv2 fit --config synthetic_heatmap      # stage 1: heatmap pre-training of the encoder
   - epfv2 fit --config synthetic_small        # stage 2: the decoder and heads, encoder frozen
