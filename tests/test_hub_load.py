@@ -249,6 +249,19 @@ def test_bad_folders_and_configs(hub, tmp_path):
         load(folder)
 
 
+def test_a_weight_name_means_the_registered_weights_beside_a_folder_of_that_name(tmp_path, monkeypatch):
+    """`epfv2 demo --out epfv2-small-synth` makes such a folder: the name still loads the bundled weights, the folder
+    is reached as a path, and the ambiguity is said."""
+    monkeypatch.setattr(constants, "HF_HUB_CACHE", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "epfv2-small-synth").mkdir()
+    with pytest.warns(UserWarning, match="a weight name and a folder here"):
+        model = load("epfv2-small-synth")
+    assert model.hub_info.source == "bundled"
+    with pytest.raises(RepoFormatError, match="config.json is missing"):
+        load("./epfv2-small-synth")
+
+
 def test_checkpoint_errors(hub, tmp_path, write_checkpoint):
     model, rig = hub["model"], hub["rig"]
     bad = tmp_path / "bad.ckpt"

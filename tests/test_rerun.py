@@ -1,8 +1,12 @@
 """Rerun recordings, tested without a viewer: write one, read it back with Rerun's own reader (``rerun.chunk``),
-check the entity paths, the frame count, and that the logged 3D points are the predictions (world frame)."""
+check the entity paths, the frame count, and that the logged 3D points are the predictions (world frame).
+
+rerun-sdk is in the dev extras. Without it the tests skip, except under CI (``CI`` set), where they fail: CI must
+test the recordings."""
 
 from __future__ import annotations
 
+import os
 import sys
 
 import numpy as np
@@ -13,7 +17,12 @@ from epfv2_zoo.cli import main
 from epfv2_zoo.data.synthetic import SyntheticConfig, SyntheticEgoDataset
 from epfv2_zoo.hub import load
 
-pytest.importorskip("rerun", reason="rerun-sdk (the viz extra) is not installed")
+try:
+    import rerun  # noqa: F401
+except ImportError:
+    if os.environ.get("CI"):
+        raise ImportError("rerun-sdk (the viz and dev extras) is not installed: CI must test the Rerun recordings")
+    pytest.skip("rerun-sdk (the viz extra) is not installed", allow_module_level=True)
 
 from epfv2_zoo.viz.rerun_log import ellipsoids, read_rrd, sequence_from_batch, write_rrd  # noqa: E402
 

@@ -155,6 +155,20 @@ def test_runtime_refuses_bad_input(exported, tmp_path):
         tracker.step(np.zeros((3, 1, h, w), np.float32), np.eye(4))
     with pytest.raises(ValueError, match="pass world_from_headset"):
         tracker.step(np.zeros((4, 1, h, w), np.float32))
+    # the pose is checked as the torch tracker checks it: shape, finite, rigid (a scaled pose is refused)
+    frame = np.full((4, 1, h, w), 0.5, np.float32)
+    with pytest.raises(ValueError, match="not a rigid transform"):
+        tracker.step(frame, np.diag([2.0, 2.0, 2.0, 1.0]))
+    with pytest.raises(ValueError, match="non-finite"):
+        tracker.step(frame, np.full((4, 4), np.nan))
+    with pytest.raises(ValueError, match="world_from_headset"):
+        tracker.step(frame, np.eye(3))
+    with pytest.raises(ValueError, match="not a rigid transform"):
+        model.stream().step(torch.from_numpy(frame), torch.diag(torch.tensor([2.0, 2.0, 2.0, 1.0])))
+    # a file that is not ONNX is one clear error, not onnxruntime's protobuf traceback
+    (tmp_path / "not.onnx").write_text("hello")
+    with pytest.raises(ValueError, match="not an ONNX model"):
+        OnnxTracker(tmp_path / "not.onnx")
     # another calibration of the same layout as a rig file; a layout the graph was not exported for is refused
     rig = json.loads(json.dumps(model.default_rig.to_dict()))
     (tmp_path / "rig.json").write_text(json.dumps(rig))

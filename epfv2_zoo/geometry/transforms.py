@@ -16,6 +16,7 @@ import math
 
 import torch
 
+from epfv2_zoo.errors import rigidity_message
 from epfv2_zoo.geometry.shapes import broadcast_shape
 
 Tensor = torch.Tensor
@@ -110,17 +111,6 @@ def check_rigid(transform: Tensor, name: str = "transform", atol: float = 1e-4) 
     message = rigidity_message(name, max_rigidity_error(transform).item(), atol)
     if message:
         raise ValueError(message)
-
-
-def rigidity_message(name: str, error: float, atol: float) -> str | None:
-    """The ``ValueError`` message for a ``name`` whose largest :func:`rigidity_error` is ``error``, or None when it
-    is within ``atol`` (NaN / inf: the transform is not finite)."""
-    if not math.isfinite(error):
-        return f"{name} contains non-finite values"
-    if error > atol:
-        return (f"{name} is not a rigid transform (max deviation {error:.3g} > {atol}); "
-                "expected an orthonormal rotation with det +1 and last row [0, 0, 0, 1]")
-    return None
 
 
 def yaw_frame(world_from_headset: Tensor, up: tuple[float, float, float] = WORLD_UP) -> Tensor:

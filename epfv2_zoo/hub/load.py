@@ -106,7 +106,12 @@ def load(name_or_path: str | os.PathLike, revision: str | None = None, *, cache_
         The ``EPFv2`` network in eval mode with ``default_rig`` and ``hub_info`` attributes.
     """
     target = os.fspath(name_or_path)
-    if Path(target).is_dir():
+    path_like = isinstance(name_or_path, os.PathLike) or "/" in target or os.sep in target or target.startswith(".")
+    if Path(target).is_dir() and not path_like and target in load_records():
+        # a registered name always means the registered weights; a folder of the same name is reached as a path
+        warnings.warn(f"{target!r} is a weight name and a folder here: loading the registered weights (write "
+                      f"'./{target}' for the folder)", stacklevel=2)
+    elif Path(target).is_dir():
         if revision is not None:
             raise ValueError(f"{target} is a local folder: it has no revisions (got revision={revision!r})")
         files = {f: Path(target) / f for f in REPO_FILES}

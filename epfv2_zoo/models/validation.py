@@ -13,13 +13,10 @@ import math
 
 import torch
 
-from epfv2_zoo.geometry.transforms import max_rigidity_error, rigidity_message
+from epfv2_zoo.errors import POSE_ATOL, POSE_NAME, rigidity_message
+from epfv2_zoo.geometry.transforms import max_rigidity_error
 
 Tensor = torch.Tensor
-
-#: Tolerance of the headset pose's rigidity (poses read from files with a few decimals pass).
-POSE_ATOL = 1e-3
-POSE_NAME = "world_from_headset"
 
 
 def image_range_message(lo: float, hi: float) -> str | None:

@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from epfv2_zoo.errors import POSE_ATOL, POSE_NAME, rigidity_message
+
 #: Graph inputs that describe the rig (after the images and the headset pose).
 RIG_INPUTS = ("params", "image_size", "headset_from_camera")
 _DTYPES = {"tensor(float)": np.float32, "tensor(bool)": np.bool_, "tensor(int64)": np.int64}
@@ -51,7 +53,29 @@ def _session(path: Path, threads: int | None, providers: list[str] | None, spinn
         options.intra_op_num_threads = int(threads)
     if not spinning:
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    return ort.InferenceSession(str(path), options, providers=providers or ["CPUExecutionProvider"])
+    try:
+        return ort.InferenceSession(str(path), options, providers=providers or ["CPUExecutionProvider"])
+    except Exception as err:  # onnxruntime's own classes (InvalidProtobuf, InvalidGraph, Fail) are not importable API
+        if type(err).__name__ in ("InvalidProtobuf", "InvalidGraph", "Fail", "InvalidArgument"):
+            raise ValueError(f"{path} is not an ONNX model onnxruntime can read ({type(err).__name__}); write one "
+                             f"with `epfv2 export NAME --out {path.name} --mode stream`") from None
+        raise
+
+
+def max_rigidity_error(transform: np.ndarray) -> float:
+    """The largest deviation of ``(..., 4, 4)`` transforms from a rigid motion (the max of ``|R^T R - I|``,
+    ``|det R - 1|`` and ``|last row - [0, 0, 0, 1]|``; NaN when an entry is not finite): numpy's twin of
+    :func:`epfv2_zoo.geometry.transforms.max_rigidity_error`, which needs torch."""
+    t = np.asarray(transform, np.float64)
+    if t.size == 0:
+        return 0.0
+    if not np.isfinite(t).all():
+        return float("nan")
+    rot = t[..., :3, :3]
+    ortho = np.abs(np.swapaxes(rot, -1, -2) @ rot - np.eye(3)).max(axis=(-1, -2))
+    det = np.abs(np.linalg.det(rot) - 1.0)
+    bottom = np.abs(t[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=-1)
+    return float(np.maximum(np.maximum(ortho, det), bottom).max())
 
 
 def _batched(array: Any, name: str, shape: tuple[int, ...], layout: str) -> np.ndarray:
@@ -236,7 +260,11 @@ class OnnxTracker:
             if self.needs_pose:
                 raise ValueError("this model builds its query from the headset pose: pass world_from_headset")
             return None
-        return _batched(np.asarray(pose, np.float32), "world_from_headset", (self.batch_size, 4, 4), "(B, 4, 4)")
+        pose = _batched(np.asarray(pose, np.float32), POSE_NAME, (self.batch_size, 4, 4), "(B, 4, 4)")
+        message = rigidity_message(POSE_NAME, max_rigidity_error(pose), POSE_ATOL)
+        if message:  # what the torch tracker refuses, refused here too
+            raise ValueError(message)
+        return pose
 
     def _frame_input(self, images: Any, features: Any) -> tuple[str, np.ndarray]:
         """The graph's frame input: ``("images", ...)`` (stream mode) or ``("features", ...)`` (decoder mode)."""
