@@ -28,13 +28,18 @@ CALLBACKS = ["epfv2_zoo.train.callbacks.LearningRate", "epfv2_zoo.train.callback
 PREDICT_ONLY = "synthetic_pseudo_label"
 #: Synthetic data-config fields added after the snapshot, at their defaults (the same data as before).
 NEW_DATA_FIELDS = {"motion_kinds": "classic", "held_out_kinds": [], "held_out_sequences": 0, "motion_dir": None,
-                   "motion_ratio": 0.5, "motion_splits": ["train", "val", "unlabeled"], "amc_fps": 120.0}
+                   "motion_ratio": 0.5, "motion_splits": ["train", "val", "unlabeled"], "amc_fps": 120.0,
+                   "limb_layers": False}
 #: Classes moved after the snapshot (the pseudo-label format became litdata shards, train/pseudo_labels.py split).
 MOVED = {"epfv2_zoo.train.pseudo_labels.EPFv2OfflineALS": "epfv2_zoo.train.als_offline.EPFv2OfflineALS",
          "epfv2_zoo.train.pseudo_labels.OfflineALSDataModule": "epfv2_zoo.train.als_offline.OfflineALSDataModule",
          "epfv2_zoo.train.pseudo_labels.PseudoLabeler": "epfv2_zoo.train.pseudo_label_writer.PseudoLabeler"}
 #: Arguments removed with the move: the pseudo-label shards hold their clips, so none can be missing.
 REMOVED = {"data.init_args.on_missing"}
+#: Recipes rewritten after the snapshot, on purpose: {recipe: what it is now} (tests/test_recipes.py runs them).
+REWRITTEN = {"synthetic_mnv4s": "stage 2 of EPFv2 MobileNetV4-S (128x160, limb layers, frozen heatmap encoder)"}
+#: Recipes added after the snapshot with no recipe to be based on.
+NEW = {"synthetic_heatmap_mnv4s": "stage 1 of EPFv2 MobileNetV4-S"}
 #: Recipes added after the snapshot: {recipe: (the recipe it is based on, the keys it changes)}.
 ADDED = {name: (name.removesuffix("_wide"), {"data.init_args.config.motion_kinds": "wide",
                                               "data.init_args.config.held_out_kinds": ["crawl", "jump"],
@@ -66,7 +71,7 @@ def _print_config(name: str, *extra: str) -> dict:
 
 
 def test_the_snapshot_covers_every_recipe():
-    assert sorted([*BEFORE, *ADDED]) == list_recipes()
+    assert sorted([*BEFORE, *ADDED, *NEW]) == list_recipes()
 
 
 def _with_new_data_fields(flat: dict) -> dict:
@@ -93,7 +98,7 @@ def test_added_recipe_is_its_base_with_the_stated_changes(name):
     assert after == before
 
 
-@pytest.mark.parametrize("name", sorted(BEFORE))
+@pytest.mark.parametrize("name", sorted(set(BEFORE) - set(REWRITTEN)))
 def test_composed_recipe_equals_its_former_effective_config(name):
     now = _print_config(name)
     before, after = _with_new_data_fields(_flat({k: v for k, v in BEFORE[name].items()})), _flat(now)
@@ -120,7 +125,7 @@ def test_composed_recipe_equals_its_former_effective_config(name):
 
 def test_recipes_state_only_what_differs():
     # the near copies are gone: the supervised synthetic recipes are a few lines over their bases
-    for name in ("synthetic_r18", "synthetic_mnv4s", "synthetic_teacher_r50", "egobody3m_r18", "egobody3m_r50"):
+    for name in ("synthetic_r18", "synthetic_teacher_r50", "egobody3m_r18", "egobody3m_r50"):
         lines = [ln for ln in (RECIPES_DIR / f"{name}.yaml").read_text().splitlines()
                  if ln.strip() and not ln.lstrip().startswith("#")]
         assert len(lines) <= 20, (name, len(lines))

@@ -22,7 +22,6 @@ FAST_DEV_RUN = {
     "synthetic_tiny": ("smoke_data", {}, []),
     "synthetic_r18": ("smoke_data", SIZE, []),
     "synthetic_small": ("smoke_data", {}, ["ENCODER"]),
-    "synthetic_mnv4s": ("smoke_data", SIZE, []),
     "synthetic_teacher_r50": ("smoke_data", SIZE, []),
     "synthetic_sf": ("smoke_data", SIZE, []),
     "egobody3m_r18": ("smoke_data", SIZE, ["--trainer.precision", "32-true"]),
@@ -49,7 +48,7 @@ FAST_DEV_RUN = {
 LARGE = {name: ("smoke_data", {**SIZE, "backbone__pretrained": False}, ["--trainer.precision", "32-true"])
          for name in ("egobody3m_dinov3_b_teacher", "egobody3m_dinov3_l_teacher")}
 OWN_TESTS = {"synthetic_heatmap", "heatmap_pretrain_r18", "synthetic_pseudo_label", "synthetic_als_offline_r18",
-             "synthetic_heatmap_wide", "synthetic_small_wide"}
+             "synthetic_heatmap_wide", "synthetic_small_wide", "synthetic_heatmap_mnv4s", "synthetic_mnv4s"}
 
 
 def test_every_recipe_is_covered():
@@ -119,6 +118,20 @@ def test_wide_motion_recipes_run_both_stages_on_their_own_motion(tmp_path):
     data = yaml.safe_load(ckpt.run_config)["data"]["init_args"]["config"]
     assert ckpt.recipe == "synthetic_small_wide"
     assert data["motion_kinds"] == "wide" and data["held_out_kinds"] == ["crawl", "jump"]
+
+
+def test_mnv4s_recipes_run_both_stages_with_limb_layers(tmp_path):
+    """synthetic_heatmap_mnv4s then synthetic_mnv4s (EPFv2 MobileNetV4-S's two stages), each one step on their own
+    data: 128x160 views of the limb-layer motion, the second stage from the first's frozen encoder."""
+    encoder = _heatmap_stage("synthetic_heatmap_mnv4s", tmp_path / "heatmap")
+    assert main(["fit", "--config", str(RECIPES_DIR / "synthetic_mnv4s.yaml"), "--model.init_args.encoder_from",
+                 encoder, "--trainer.default_root_dir", str(tmp_path / "mnv4s"), *TINY_RUN]) == 0
+    from epfv2_zoo.hub.publish import read_checkpoint
+
+    ckpt = read_checkpoint(tmp_path / "mnv4s" / "checkpoints" / "last.ckpt")
+    data = yaml.safe_load(ckpt.run_config)["data"]["init_args"]["config"]
+    assert ckpt.recipe == "synthetic_mnv4s" and ckpt.model_config.image_size == (128, 160)
+    assert data["limb_layers"] is True and data["image_size"] == [128, 160]
 
 
 @pytest.mark.parametrize("recipe, architecture", [("synthetic_epfv1_small", "epfv1"),

@@ -1,22 +1,41 @@
-# EPFv2 MobileNetV4-S on the built-in synthetic egocentric rig, sized for a 2-core CPU (about 15 minutes).
-# The paper's EgoBody3M recipe is egobody3m_mnv4s; this one keeps its model and objective and shrinks
-# the images (96x128 instead of 256x320), the clips (8 frames instead of 16) and the step count.
-#   epfv2 fit  --config synthetic_mnv4s
-#   epfv2 test --config synthetic_mnv4s --ckpt_path runs/synthetic_mnv4s/checkpoints/last.ckpt
+# EPFv2 MobileNetV4-S (the paper's deployment model) on the built-in synthetic rig, stage 2 of 2: EPFv2 with the
+# MobileNetV4-S backbone pre-trained on heatmaps by synthetic_heatmap_mnv4s and kept frozen (trained jointly from
+# there, the small model's backbone was unlearnt: docs/results/cpu_training.md). The paper's model and objective
+# (EgoBody3M recipe: egobody3m_mnv4s) at a CPU size: 4 views of 128x160 instead of 256x320, 8-frame clips instead
+# of 16, limb layers in the motion (arms and legs the headset trajectory does not announce, so the images are needed).
+#   epfv2 fit      --config synthetic_heatmap_mnv4s
+#   epfv2 fit      --config synthetic_mnv4s
+#   epfv2 evaluate runs/synthetic_mnv4s/checkpoints/last.ckpt
+# Measured (docs/results/weights.md): after 1200 steps the model is still at the mean pose's level; more steps are the
+# next measurement, so no weights ship under epfv2-mnv4s yet.
 base:                              # merged first (epfv2_zoo/recipes/__init__.py)
   - base/trainer_cpu
   - base/epfv2_supervised
   - base/synthetic_data
 trainer:
-  max_steps: 400                   # optimiser steps (the paper: 40k at batch 16 on GPUs)
-  max_time: "00:00:15:00"          # hard wall-clock bound (dd:hh:mm:ss)
-  val_check_interval: 200          # validate every N training steps
+  max_steps: 1200                  # optimiser steps (the paper: 40k at batch 16 on GPUs)
+  max_time: "00:01:30:00"          # hard wall-clock bound (dd:hh:mm:ss); resume with --ckpt_path last
+  val_check_interval: 400          # validate every N training steps
   limit_val_batches: 8             # validation clips per check (x eval batch size)
 model:
   init_args:
     arch: epfv2-mnv4s              # registered architecture (epfv2 info --list)
+    encoder_from: runs/synthetic_heatmap_mnv4s/checkpoints/last.ckpt   # the heatmap-pre-trained backbone (strict)
+    freeze_backbone: true          # keep it (and its BatchNorm statistics) fixed
     overrides:                     # config switches, "section__field": value
-      image_size: [96, 128]        # model input (H, W); multiples of the backbone stride (32)
-      backbone__image_size: [96, 128]
+      image_size: [128, 160]       # model input (H, W); multiples of the backbone stride (32)
+      backbone__image_size: [128, 160]
+      decoder__window: 8           # temporal window = the clip length
     optim:
-      warmup_steps: 40             # linear warm-up steps (a CPU-length run)
+      lr: 0.001                    # AdamW learning rate (EPFv1's)
+      warmup_steps: 100            # linear warm-up steps (a CPU-length run)
+data:
+  init_args:
+    config:
+      image_size: [128, 160]       # (H, W) of every rendered view: the model's input
+      stride: 8                    # frames between clip starts
+      sequence_length: 32          # frames per synthetic sequence (30 fps)
+      train_sequences: 192         # distinct subjects x motions
+      test_sequences: 8            # 8 held-out subjects x motions
+      limb_layers: true            # arms and legs move on their own clock (motion_layers.py)
+    batch_size: 2                  # clips per step

@@ -1,0 +1,44 @@
+# Stage 1 of EPFv2 MobileNetV4-S on the synthetic rig (synthetic_mnv4s is stage 2): heatmap pre-training (EgoPoseFormer v1's first stage) of the MobileNetV4-S
+# backbone on the synthetic rig with limb layers (arm and leg motion the headset trajectory does not announce,
+# epfv2_zoo/data/synthetic/motion_layers.py), 4 views of 128x160, 26 joint heatmaps at 32x40 (a quarter of the input).
+# From random init (no ImageNet weights offline). synthetic_mnv4s then loads the backbone, frozen:
+#   epfv2 fit --config synthetic_heatmap_mnv4s
+#   epfv2 fit --config synthetic_mnv4s      # encoder_from: runs/synthetic_heatmap_mnv4s/checkpoints/last.ckpt
+base:                              # merged first (epfv2_zoo/recipes/__init__.py)
+  - base/trainer_cpu
+trainer:
+  max_steps: 1500                  # optimiser steps (66 min on 2 shared cores, 15 of them rendering; 9.04 px)
+  max_time: "00:01:50:00"          # hard wall-clock bound (dd:hh:mm:ss); resume with --ckpt_path last
+  val_check_interval: 500          # validate every N training steps
+model:
+  class_path: epfv2_zoo.train.heatmap.HeatmapPretrain
+  init_args:
+    arch: epfv2-mnv4s              # its backbone: MobileNetV4-S, 1 input channel, last level (stride 32)
+    overrides:                     # config switches, "section__field": value
+      image_size: [128, 160]       # model input (H, W): the paper's 256x320 halved, what 2 CPU cores afford
+      backbone__image_size: [128, 160]
+    heatmap_size: [32, 40]         # (h, w): a quarter of the input (3 stride-2 deconvolutions from stride 32)
+    sigma: 1.5                     # target Gaussian std, heatmap pixels
+    loss_weight: 10.0              # MSE x 10 (EPFv1)
+    invisible_weight: 0.0          # joints outside a view: zero target with zero weight (masked)
+    joints: null                   # null: all 26 joints of the architecture's skeleton
+    head_channels: 128             # width of the deconvolution head
+    optim:
+      lr: 0.002                    # AdamW learning rate
+      weight_decay: 0.005          # EPFv1 heatmap stage (not applied to norms, biases, embeddings)
+      warmup_steps: 50             # linear warm-up steps
+      decay: cosine                # then cosine to min_lr_ratio * lr
+data:
+  class_path: epfv2_zoo.train.data.SyntheticDataModule
+  init_args:
+    config:
+      image_size: [128, 160]       # (H, W) of every view: the model's input
+      clip_len: 1                  # frames per clip: heatmaps are per frame
+      stride: 2                    # frames between clip starts
+      sequence_length: 32          # frames per synthetic sequence
+      train_sequences: 192         # distinct subjects x motions (the same as synthetic_mnv4s)
+      val_sequences: 2
+      test_sequences: 1
+      limb_layers: true            # arms and legs move on their own clock (motion_layers.py)
+      rig: default                 # the EgoBody3M-like 4-camera rig
+    batch_size: 8                  # clips per batch: 8 x 1 frame x 4 views = 32 images
