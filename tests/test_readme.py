@@ -1,5 +1,6 @@
-"""The README is the front door: every Python snippet in it runs, its model-zoo table equals the one generated from
-the records, its links resolve, and the test command CI runs is the README's."""
+"""The README is the front door: it stays short enough to read top to bottom, every Python snippet in it runs, its
+model-zoo table equals the one generated from the records, its links resolve, and the test command CI runs is the
+README's."""
 
 from __future__ import annotations
 
@@ -14,6 +15,15 @@ from epfv2_zoo.hub.zoo_table import zoo_table
 REPO = Path(__file__).resolve().parents[1]
 README = (REPO / "README.md").read_text()
 SNIPPETS = re.findall(r"```python\n(.*?)```", README, flags=re.S)
+#: The README is the user path (issue 30); measurements and their history go to docs/results, not into it.
+MAX_README_LINES = 250
+
+
+def test_the_readme_is_at_most_250_lines():
+    lines = len(README.splitlines())
+    assert lines <= MAX_README_LINES, (
+        f"README.md has {lines} lines, more than {MAX_README_LINES}: move details to docs/ and measurements to "
+        "docs/results/ (dated), and link them")
 
 
 def test_the_readme_has_python_snippets():
@@ -36,6 +46,13 @@ def test_the_zoo_table_is_the_generated_one():
 def test_links_resolve():
     for target in re.findall(r"\]\(((?!https?://)[^)#]+)\)", README):
         assert (REPO / target).exists(), target
+
+
+@pytest.mark.parametrize("page", sorted((REPO / "docs").rglob("*.md")), ids=lambda p: str(p.relative_to(REPO)))
+def test_links_of_the_docs_pages_resolve(page):
+    # the README links its details and measurements there: what it linked before must stay reachable
+    for target in re.findall(r"\]\(((?!https?://)[^)#]+)\)", page.read_text()):
+        assert (page.parent / target).exists(), f"{page.relative_to(REPO)}: {target}"
 
 
 def test_ci_runs_the_readme_test_command():
