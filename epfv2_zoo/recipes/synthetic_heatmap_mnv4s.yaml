@@ -1,5 +1,5 @@
 # Stage 1 of EPFv2 MobileNetV4-S on the synthetic rig (synthetic_mnv4s is stage 2): heatmap pre-training (EgoPoseFormer v1's first stage) of the MobileNetV4-S
-# backbone on the synthetic rig with limb layers (arm and leg motion the headset trajectory does not announce,
+# backbone (its stride-16 level) on the synthetic rig with limb layers (arm and leg motion the headset trajectory does not announce,
 # epfv2_zoo/data/synthetic/motion_layers.py), 4 views of 128x160, 26 joint heatmaps at 32x40 (a quarter of the input).
 # From random init (no ImageNet weights offline). synthetic_mnv4s then loads the backbone, frozen:
 #   epfv2 fit --config synthetic_heatmap_mnv4s
@@ -7,17 +7,18 @@
 base:                              # merged first (epfv2_zoo/recipes/__init__.py)
   - base/trainer_cpu
 trainer:
-  max_steps: 1500                  # optimiser steps (66 min on 2 shared cores, 15 of them rendering; 9.04 px)
+  max_steps: 2000                  # optimiser steps
   max_time: "00:01:50:00"          # hard wall-clock bound (dd:hh:mm:ss); resume with --ckpt_path last
   val_check_interval: 500          # validate every N training steps
 model:
   class_path: epfv2_zoo.train.heatmap.HeatmapPretrain
   init_args:
-    arch: epfv2-mnv4s              # its backbone: MobileNetV4-S, 1 input channel, last level (stride 32)
+    arch: epfv2-mnv4s              # its backbone: MobileNetV4-S, 1 input channel, its level -2 (below)
     overrides:                     # config switches, "section__field": value
       image_size: [128, 160]       # model input (H, W): the paper's 256x320 halved, what 2 CPU cores afford
       backbone__image_size: [128, 160]
-    heatmap_size: [32, 40]         # (h, w): a quarter of the input (3 stride-2 deconvolutions from stride 32)
+      backbone__feature_level: -2  # stride 16: the paper's 8x10 token grid per view at half its input size
+    heatmap_size: [32, 40]         # (h, w): a quarter of the input (2 stride-2 deconvolutions from stride 16)
     sigma: 1.5                     # target Gaussian std, heatmap pixels
     loss_weight: 10.0              # MSE x 10 (EPFv1)
     invisible_weight: 0.0          # joints outside a view: zero target with zero weight (masked)

@@ -13,9 +13,9 @@ base:                              # merged first (epfv2_zoo/recipes/__init__.py
   - base/epfv2_supervised
   - base/synthetic_data
 trainer:
-  max_steps: 1200                  # optimiser steps (the paper: 40k at batch 16 on GPUs)
+  max_steps: 3000                  # optimiser steps (the paper: 40k at batch 16 on GPUs)
   max_time: "00:01:30:00"          # hard wall-clock bound (dd:hh:mm:ss); resume with --ckpt_path last
-  val_check_interval: 400          # validate every N training steps
+  val_check_interval: 500          # validate every N training steps
   limit_val_batches: 8             # validation clips per check (x eval batch size)
 model:
   init_args:
@@ -25,6 +25,7 @@ model:
     overrides:                     # config switches, "section__field": value
       image_size: [128, 160]       # model input (H, W); multiples of the backbone stride (32)
       backbone__image_size: [128, 160]
+      backbone__feature_level: -2  # stride 16 (8x10 tokens a view), as pre-trained by synthetic_heatmap_mnv4s
       decoder__window: 8           # temporal window = the clip length
     optim:
       lr: 0.001                    # AdamW learning rate (EPFv1's)
