@@ -7,7 +7,7 @@ and then reads it exactly as a downloaded repo: ``hf_hub_download`` from the cac
 record, strict safetensors. A fresh machine with an empty cache and no network therefore loads it without training.
 
 To bundle new weights: ``epfv2 publish CKPT --name NAME --out epfv2_zoo/weights/NAME --bundle`` prints the record
-lines (status, revision, sha256) to paste into ``epfv2_zoo/hub/model_cards/NAME.yaml``.
+lines (status, revision, sha256) to paste into ``model_cards/NAME.yaml``.
 """
 
 from __future__ import annotations

@@ -262,7 +262,7 @@ def push_folder(folder: str | Path, repo_id: str, *, private: bool | None = None
 
 
 def record_update(folder: PublishedFolder, commit: str, status: str = "published") -> str:
-    """The YAML lines to paste into ``epfv2_zoo/hub/model_cards/<name>.yaml`` after a push (``published``) or to
+    """The YAML lines to paste into ``model_cards/<name>.yaml`` after a push (``published``) or to
     bundle the folder (``bundled``): status, revision, sha256, metrics."""
     lines = [f"status: {status}", f"revision: {commit}", "files:"]
     lines += [f"  {f}: {folder.sha256[f]}" for f in REPO_FILES]

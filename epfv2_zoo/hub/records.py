@@ -1,6 +1,6 @@
 """Weight records: one typed :class:`WeightRecord` per published weight name (timm's pretrained-tag idea).
 
-The records are data: every ``epfv2_zoo/hub/model_cards/<name>.yaml`` facts file (package data) *is* a record, and the same file gives the
+The records are data: every ``model_cards/<name>.yaml`` facts file (package data) *is* a record, and the same file gives the
 model card its text (:mod:`epfv2_zoo.hub.card`), so the registry and the cards cannot disagree. A facts file is
 read strictly (unknown or missing keys raise :class:`~epfv2_zoo.hub.errors.RepoFormatError`). Schema::
 
@@ -54,7 +54,7 @@ from typing import Any, Literal
 import yaml
 
 from epfv2_zoo.hub.errors import RepoFormatError, UnknownModelError
-from epfv2_zoo.resources import package_path
+from epfv2_zoo.resources import data_folder
 
 Status = Literal["bundled", "published", "local-only", "not yet trained"]
 STATUSES: tuple[str, ...] = ("bundled", "published", "local-only", "not yet trained")
@@ -63,7 +63,7 @@ PINNED_STATUSES: tuple[str, ...] = ("bundled", "published")
 #: Files every repo folder holds (README.md, the card, is not hashed: it is documentation, not the model).
 REPO_FILES: tuple[str, ...] = ("config.json", "model.safetensors", "rig.json")
 #: The folder of facts files and the card template (package data).
-MODEL_CARDS_DIR = package_path("hub", "model_cards")
+MODEL_CARDS_DIR = data_folder("model_cards")
 RECORDS_ENV = "EPFV2_ZOO_RECORDS"
 #: The Hub organisation the zoo publishes under.
 HUB_ORG = "epfv2-zoo"

@@ -1,5 +1,5 @@
 # Facts of the weight 'epfv2-small-synth': its registry record (epfv2_zoo/hub/records.py reads it) and its model
-# card's text (epfv2_zoo/hub/model_cards/template.md). Schema: the docstring of epfv2_zoo/hub/records.py.
+# card's text (model_cards/template.md). Schema: the docstring of epfv2_zoo/hub/records.py.
 name: epfv2-small-synth
 architecture: epfv2-small
 # The repo folder ships inside the package (epfv2_zoo/weights/epfv2-small-synth/): `epfv2_zoo.load` reads it
