@@ -1,4 +1,4 @@
-"""Recipe overlays (epfv2_zoo/recipes/overlays): the GPU speed switches run on a CPU in tiny form, the multi-node and
+"""Recipe overlays (recipes/overlays): the GPU speed switches run on a CPU in tiny form, the multi-node and
 shard overlays compose onto the paper recipes, and the switches change nothing but rounding."""
 
 from __future__ import annotations

@@ -1,7 +1,11 @@
-"""The packaged LightningCLI recipes: ``epfv2 fit --config synthetic_small`` takes a recipe by name.
+"""The LightningCLI recipes: ``epfv2 fit --config synthetic_small`` takes a recipe by name.
 
-Each ``<name>.yaml`` here is a LightningCLI config (README.md beside them lists what each one does and what it
-produced). Recipes compose: a recipe may list base files under a top-level ``base:`` key (``base/trainer_cpu``,
+The recipe files live in the repository's top-level ``recipes/`` (:data:`RECIPES_DIR`); pyproject's ``package-dir``
+carries that folder into a wheel as the package data ``epfv2_zoo/recipes/files/``, so a name resolves the same from a
+clone, an editable install and a wheel. Each ``<name>.yaml`` is a LightningCLI config (``recipes/README.md`` lists
+what each one does and what it produced).
+
+Recipes compose: a recipe may list base files under a top-level ``base:`` key (``base/trainer_cpu``,
 ``base/synthetic_data``, ...: paths relative to the recipe, without ``.yaml``), merged in order before the recipe
 itself, so a recipe states only what makes it different. Merging is jsonargparse's, as for several ``--config``
 options: mappings merge key by key, a list replaces the base's list, and ``key+:`` appends to it.
@@ -29,7 +33,9 @@ import yaml
 
 from epfv2_zoo.resources import package_path
 
-RECIPES_DIR = package_path("recipes")
+#: Where a wheel installs the top-level ``recipes/`` (package data); absent in a clone, where the source folder is read.
+_PACKAGED = package_path("recipes", "files")
+RECIPES_DIR = _PACKAGED if _PACKAGED.is_dir() else package_path().parent / "recipes"
 BASE_KEY = "base"
 OVERLAYS = "overlays"
 RUNS_DIR = "runs"

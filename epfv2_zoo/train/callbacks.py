@@ -1,4 +1,4 @@
-"""Callbacks every training recipe uses (``epfv2_zoo/recipes/base/``).
+"""Callbacks every training recipe uses (``recipes/base/``).
 
 * :class:`RunCheckpoint`: Lightning's ``ModelCheckpoint`` whose folder follows the trainer's ``default_root_dir``
   (``<default_root_dir>/checkpoints``) unless ``dirpath`` is given, so overriding ``--trainer.default_root_dir`` moves

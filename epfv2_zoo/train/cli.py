@@ -1,8 +1,8 @@
 """``epfv2 fit | validate | test | predict`` through LightningCLI.
 
-Recipes (``epfv2_zoo/recipes/``, package data) are LightningCLI configs (``class_path`` / ``init_args``); ``--config``
-takes a file or a packaged recipe's name (:func:`epfv2_zoo.recipes.resolve_recipe`), several ``--config`` compose,
-``--print_config`` works and any key can be overridden on the command line, e.g.
+Recipes (the top-level ``recipes/``, package data in a wheel) are LightningCLI configs (``class_path`` /
+``init_args``); ``--config`` takes a file or a packaged recipe's name (:func:`epfv2_zoo.recipes.resolve_recipe`),
+several ``--config`` compose, ``--print_config`` works and any key can be overridden on the command line, e.g.
 ``epfv2 fit --config synthetic_r18 --model.init_args.overrides '{"decoder__temporal": false}'``.
 Checkpoints are written atomically (temporary file + rename), so a run killed mid-write never leaves a truncated
 ``last.ckpt``; resume with ``--ckpt_path last``.
