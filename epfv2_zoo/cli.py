@@ -138,6 +138,20 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _dispatch(argv: list[str]) -> int:
+    """Run the command; the import of an extra that is not installed (Lightning for ``fit``, litdata for ``prepare``,
+    onnxruntime for ``export`` ...) becomes the one-line :class:`~epfv2_zoo.errors.MissingExtraError`."""
+    from epfv2_zoo.errors import missing_extra
+
+    try:
+        return _run_command(argv)
+    except ImportError as err:
+        missing = missing_extra(err)
+        if missing is None:
+            raise
+        raise missing from err
+
+
+def _run_command(argv: list[str]) -> int:
     if argv and argv[0] in LIGHTNING_COMMANDS and _lightning_available():
         from epfv2_zoo.train.cli import run_lightning_cli
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from epfv2_zoo.errors import require
 from epfv2_zoo.export import PER_FRAME
 from epfv2_zoo.export.inputs import ClipInputs, random_clip, synthetic_clip
 from epfv2_zoo.export.onnx_export import ExportedModel, default_subject
@@ -70,7 +71,7 @@ class CheckReport:
 def ort_session(path, threads: int | None = None, spinning: bool = True):
     """An onnxruntime CPU session; ``threads`` sets ``intra_op_num_threads`` and ``spinning=False`` sets
     ``session.intra_op.allow_spinning = 0`` (no busy-waiting threads when torch shares the process)."""
-    import onnxruntime as ort
+    ort = require("onnxruntime")
 
     options = ort.SessionOptions()
     if threads is not None:
@@ -146,7 +147,7 @@ def check_export(model: EPFv2, exported: ExportedModel, *, batch_size: int = 2, 
         seed: input seed.
         threads: onnxruntime ``intra_op_num_threads`` (default: its own).
     """
-    import onnxruntime as ort
+    ort = require("onnxruntime")
 
     was_training = model.training
     model.eval()

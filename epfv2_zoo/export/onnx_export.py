@@ -19,6 +19,7 @@ from pathlib import Path
 
 import torch
 
+from epfv2_zoo.errors import require
 from epfv2_zoo.export import MODES, PER_FRAME
 from epfv2_zoo.export.inputs import random_clip
 from epfv2_zoo.export.split import make_wrapper
@@ -103,7 +104,9 @@ def export_onnx(model: EPFv2, path: str | Path, mode: str = "clip", *, views: in
 
     Raises:
         ValueError: bad mode, sizes that differ from the model's, or a rig that does not fit.
+        MissingExtraError: onnx (the export extra) is not installed.
     """
+    require("onnx")  # before the export, which can take minutes, not after it
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     v, h, w = _check_size(model, views, height, width)
@@ -165,8 +168,7 @@ def weights_fingerprint(model: EPFv2) -> str:
 
 
 def _write_metadata(exported: ExportedModel, model_name: str, weights: str) -> None:
-    import onnx
-
+    onnx = require("onnx")
     proto = onnx.load(str(exported.path))
     from epfv2_zoo.geometry.cameras import get_camera_model
 

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from epfv2_zoo.errors import require
+
 #: The op types quantised (the compute); everything else stays float32, except BETWEEN_CONVOLUTIONS.
 QUANTIZED_OPS = ("Conv", "MatMul", "Gemm")
 #: Also quantised where every input comes from a convolution or from another such node (:func:`between_convolutions`):
@@ -51,9 +53,9 @@ def calibration_feeds(fp32_path: str | Path, sequences: Iterable[tuple[np.ndarra
     4))``; a stream-mode graph is stepped through each (state fed back), a clip-mode graph gets each clip whole, an
     encoder graph each frame.
     At most ``max_feeds`` dicts."""
-    import onnxruntime as ort
-
     from epfv2_zoo.runtime import OnnxTracker
+
+    ort = require("onnxruntime")
 
     session = ort.InferenceSession(str(fp32_path), providers=["CPUExecutionProvider"])
     meta = dict(session.get_modelmeta().custom_metadata_map)
@@ -148,7 +150,8 @@ def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence
         keep_float: node names or op types to leave in float32 (default: those of :data:`DEFAULT_KEEP_FLOAT` the
             graph has, e.g. none in a convolutional encoder graph, a ViT encoder's MatMuls; () for none).
     """
-    import onnx
+    onnx = require("onnx")
+    require("onnxruntime")  # its quantisation tools, imported below
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
 

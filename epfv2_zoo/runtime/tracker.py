@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from epfv2_zoo.errors import POSE_ATOL, POSE_NAME, rigidity_message
+from epfv2_zoo.errors import POSE_ATOL, POSE_NAME, require, rigidity_message
 
 #: Graph inputs that describe the rig (after the images and the headset pose).
 RIG_INPUTS = ("params", "image_size", "headset_from_camera")
@@ -43,7 +43,7 @@ def _metadata(session: Any) -> dict[str, str]:
 def _session(path: Path, threads: int | None, providers: list[str] | None, spinning: bool = True) -> Any:
     """A session; ``spinning=False`` stops its idle intra-op threads from busy-waiting, which a second session run
     right after it (a split export's encoder then decoder) would otherwise compete with for the cores."""
-    import onnxruntime as ort
+    ort = require("onnxruntime")
 
     if not path.is_file():
         raise FileNotFoundError(f"no ONNX file at {path} (write one with `epfv2 export NAME --out {path.name} --mode "
