@@ -1,13 +1,18 @@
 # One entry point for a fresh clone: `make test` creates .venv if it is missing, installs, runs the suite.
+# `make install` installs everything (the dev extra: train, export, viz and the test tools). On a machine without a
+# GPU, `make install TORCH_INDEX=https://download.pytorch.org/whl/cpu` takes torch's CPU build first (without the
+# CUDA build's several GB of nvidia wheels).
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
+TORCH_INDEX ?=
 
 .PHONY: install test demo clean
 
 $(BIN)/epfv2: pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
+	$(if $(TORCH_INDEX),$(BIN)/pip install -q torch --index-url $(TORCH_INDEX))
 	$(BIN)/pip install -q -e '.[dev]'
 	touch $(BIN)/epfv2
 
