@@ -11,7 +11,6 @@ import torch
 from scipy.stats import multivariate_t
 
 from epfv2_zoo.layers.cholesky import (
-    SoftDetach,
     cholesky_from_params,
     covariance_from_cholesky,
     params_from_cholesky,
@@ -66,12 +65,6 @@ def test_soft_detach_scales_gradient_only():
         torch.testing.assert_close(y, x.detach())
         (2.0 * y + x).sum().backward()  # the "+ x" keeps a path when alpha = 1
         torch.testing.assert_close(x.grad, torch.full((5,), 2.0 * (1.0 - alpha) + 1.0))
-    module = SoftDetach(0.75)
-    x = torch.randn(3, requires_grad=True)
-    module(x).sum().backward()
-    torch.testing.assert_close(x.grad, torch.full((3,), 0.25))
-    with pytest.raises(ValueError):
-        SoftDetach(1.5)
     with pytest.raises(ValueError):
         soft_detach(x, -0.1)
 

@@ -53,11 +53,6 @@ def describe() -> str:
             f"{' '.join(absent) or '-'}; " + "; ".join(kernels))
 
 
-def has_vnni() -> bool:
-    flags = cpu_flags()
-    return "avx512_vnni" in flags or "avx_vnni" in flags or "amx_int8" in flags
-
-
 #: Short names of the features a row's speed depends on, in the order :func:`features` prints them.
 FEATURE_LABELS = (("AMX", ("amx_tile", "amx_bf16", "amx_int8")), ("AVX512-BF16", ("avx512_bf16",)),
                   ("VNNI", ("avx512_vnni", "avx_vnni")), ("AVX-512", ("avx512f",)), ("AVX2", ("avx2",)))

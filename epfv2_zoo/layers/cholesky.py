@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-from torch import nn
 
 Tensor = torch.Tensor
 
@@ -86,29 +85,3 @@ def soft_detach(x: Tensor, alpha: float) -> Tensor:
     if alpha == 1.0:
         return x.detach()
     return alpha * x.detach() + (1.0 - alpha) * x
-
-
-class SoftDetach(nn.Module):
-    """Module form of :func:`soft_detach`; set ``self.alpha`` (a float in [0, 1]) from a schedule."""
-
-    def __init__(self, alpha: float = 1.0) -> None:
-        super().__init__()
-        self.alpha = alpha
-
-    @property
-    def alpha(self) -> float:
-        return self._alpha
-
-    @alpha.setter
-    def alpha(self, value: float) -> None:
-        value = float(value)
-        if not 0.0 <= value <= 1.0:
-            raise ValueError(f"soft detach alpha must be in [0, 1], got {value}")
-        self._alpha = value
-
-    def forward(self, x: Tensor) -> Tensor:
-        """Any shape in, same shape out (value unchanged)."""
-        return soft_detach(x, self._alpha)
-
-    def extra_repr(self) -> str:
-        return f"alpha={self._alpha}"

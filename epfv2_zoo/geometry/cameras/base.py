@@ -133,8 +133,3 @@ def in_image(pixels: Tensor, width: Tensor | float, height: Tensor | float) -> T
         h = h.unsqueeze(-1)
     u, v = pixels[..., 0], pixels[..., 1]
     return (u >= -0.5) & (u <= w - 0.5) & (v >= -0.5) & (v <= h - 0.5)
-
-
-def broadcast_params(params: Tensor, points: Tensor) -> Tensor:
-    """Insert the point axis into ``params (..., P)`` so that ``params[..., k]`` broadcasts with ``(..., N)``."""
-    return params.unsqueeze(-2)
