@@ -24,7 +24,11 @@ BEFORE = json.loads((Path(__file__).parent / "fixtures" / "recipes_effective_bef
 MADE_EXPLICIT = {"trainer.logger": (None, True), "trainer.log_every_n_steps": (None, 50),
                  "trainer.precision": (None, "32-true")}
 CALLBACKS = ["epfv2_zoo.train.callbacks.LearningRate", "epfv2_zoo.train.callbacks.Throughput",
+             "epfv2_zoo.train.callbacks.ValidationFigure", "epfv2_zoo.train.callbacks.BestCheckpoint",
              "epfv2_zoo.train.callbacks.RunCheckpoint"]
+#: Recipes with a callback list of their own: heatmap pre-training at the paper's scale, epoch-based, whose checkpoint
+#: monitors its own metric (val/error_2d_px).
+OWN_CALLBACKS = {"heatmap_pretrain_r18": [CALLBACKS[0], CALLBACKS[1], CALLBACKS[-1]]}
 PREDICT_ONLY = "synthetic_pseudo_label"
 #: Synthetic data-config fields added after the snapshot, at their defaults (the same data as before).
 NEW_DATA_FIELDS = {"motion_kinds": "classic", "held_out_kinds": [], "held_out_sequences": 0, "motion_dir": None,
@@ -114,7 +118,8 @@ def test_composed_recipe_equals_its_former_effective_config(name):
         return
     # every training recipe: checkpoints under default_root_dir (no fixed dirpath), the LR and throughput logged,
     # TensorBoard (Lightning's default logger; tensorboard is a dependency)
-    assert [c["class_path"] for c in callbacks] == CALLBACKS and now["trainer"]["logger"] is True
+    assert [c["class_path"] for c in callbacks] == OWN_CALLBACKS.get(name, CALLBACKS)
+    assert now["trainer"]["logger"] is True
     checkpoint = callbacks[-1]["init_args"]
     assert checkpoint["dirpath"] is None and checkpoint["save_last"] is True
     old = [c for c in BEFORE[name]["trainer"]["callbacks"] or [] if c["class_path"].endswith("ModelCheckpoint")]
@@ -153,6 +158,7 @@ def test_checkpoints_and_logs_follow_default_root_dir(tmp_path):
                  "--trainer.enable_progress_bar", "false", "--data.init_args.config.train_sequences", "1",
                  "--data.init_args.config.sequence_length", "8"]) == 0
     assert (root / "checkpoints" / "last.ckpt").is_file()
+    assert (root / "checkpoints" / "best.ckpt").is_file()  # the lowest val/mpjpe
     events = list((root / "lightning_logs").rglob("events.out.tfevents.*"))
     assert events, "no TensorBoard event file"
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -160,6 +166,9 @@ def test_checkpoints_and_logs_follow_default_root_dir(tmp_path):
     acc = EventAccumulator(str(events[0].parent))
     acc.Reload()
     tags = set(acc.Tags()["scalars"])
-    for tag in ("train/loss", "train/w_d", "train/detach", "lr-AdamW/pg1", "train/samples_per_s", "val/mpjpe",
-                "val/mpjpe/wrists", "val/proposal_2d_error_px"):
+    # the rates (train/device/samples_per_sec, ...) follow once the throughput window is full; its counters at once
+    for tag in ("train/loss", "train/w_d", "train/detach", "lr-AdamW/pg1", "train/samples", "train/lengths",
+                "val/mpjpe", "val/mpjpe/wrists", "val/proposal_2d_error_px"):
         assert tag in tags, (tag, sorted(tags))
+    (image,) = acc.Images("val/figure")  # the one validation's figure of its validation clip
+    assert image.step == 2 and image.width > 200 and image.height > 100

@@ -3,11 +3,18 @@
 * :class:`RunCheckpoint`: Lightning's ``ModelCheckpoint`` whose folder follows the trainer's ``default_root_dir``
   (``<default_root_dir>/checkpoints``) unless ``dirpath`` is given, so overriding ``--trainer.default_root_dir`` moves
   the checkpoints too, and ``--ckpt_path last`` finds them (the folder is not under a logger's ``version_N``).
+* :class:`BestCheckpoint`: ``best.ckpt`` beside them, the checkpoint with the lowest value of the module's own
+  validation metric (``best_metric``: ``val/mpjpe`` for the pose modules, ``val/error_2d_px`` for heatmap
+  pre-training), so a recipe shared by both kinds of module needs no per-module ``monitor``.
 * :class:`LearningRate`: Lightning's ``LearningRateMonitor`` that stays silent on a run without a logger (a benchmark
   or test run with ``--trainer.logger false``) instead of refusing to start.
-* :class:`Throughput`: training samples (clips) per second and view images per second, logged as
-  ``train/samples_per_s`` and ``train/views_per_s`` every ``log_every_n_steps`` (wall clock between batches, so data
-  loading counts: it is what a person watching a run wants to know).
+* :class:`Throughput`: Lightning's ``ThroughputMonitor`` counting clips as samples and view images as items. Logged
+  every ``log_every_n_steps`` once ``window_size`` batches are seen (wall clock between batches, data loading
+  included): ``train/device/samples_per_sec`` (clips/s) and ``train/device/items_per_sec`` (views/s) of one process,
+  and under DDP ``train/samples_per_sec`` and ``train/items_per_sec`` for the whole job (rank 0's rate x world size);
+  ``validate/...`` the same during validation.
+* :class:`ValidationFigure`: at every validation, the demo's figure (every view with 2D skeletons, the 3D skeletons,
+  uncertainty ellipses) of one fixed validation clip, as the TensorBoard image ``val/figure``.
 * :class:`BatchLog`: which clips each rank trained on at each step, one JSON line per batch in
   ``<default_root_dir>/batches/rank<R>.jsonl`` (opt-in: ``--trainer.callbacks+=epfv2_zoo.train.callbacks.BatchLog``),
   to check a data order, a resumed run or the split of an epoch between DDP ranks.
@@ -17,11 +24,13 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from typing import Any
 
 import lightning as L
-from lightning.pytorch.callbacks import Callback, LearningRateMonitor, ModelCheckpoint
+from lightning.pytorch.callbacks import Callback, LearningRateMonitor, ModelCheckpoint, ThroughputMonitor
+from lightning.pytorch.loggers import TensorBoardLogger
+
+from epfv2_zoo.data.batch import EgoBatch
 
 CHECKPOINT_FOLDER = "checkpoints"
 
@@ -32,6 +41,23 @@ class RunCheckpoint(ModelCheckpoint):
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
         if self.dirpath is None:
             self.dirpath = os.path.join(trainer.default_root_dir, CHECKPOINT_FOLDER)
+        super().setup(trainer, pl_module, stage)
+
+
+class BestCheckpoint(RunCheckpoint):
+    """``<default_root_dir>/checkpoints/best.ckpt``: the lowest ``pl_module.best_metric`` so far (module docstring).
+
+    A module without a ``best_metric`` gets no best checkpoint (the callback saves nothing).
+    """
+
+    def __init__(self, filename: str = "best", dirpath: str | None = None) -> None:
+        super().__init__(dirpath=dirpath, filename=filename, mode="min", save_top_k=1, save_last=False,
+                         auto_insert_metric_name=False)
+
+    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        self.monitor = getattr(pl_module, "best_metric", None)
+        if self.monitor is None:
+            self.save_top_k = 0
         super().setup(trainer, pl_module, stage)
 
 
@@ -64,31 +90,60 @@ def batch_counts(batch: Any) -> tuple[int, int]:
     return b, b * t * v
 
 
-class Throughput(Callback):
-    """Log training samples/s and views/s (module docstring)."""
+class Throughput(ThroughputMonitor):
+    """Lightning's ``ThroughputMonitor`` for the zoo's batches: clips are its samples, view images its items
+    (module docstring).
 
-    def __init__(self) -> None:
-        self._start: float | None = None
-        self._samples = self._views = 0
+    Args:
+        window_size: batches the rates are averaged over (and seen before the first one is logged).
+    """
 
-    def on_train_batch_start(self, trainer: L.Trainer, pl_module: L.LightningModule, batch: Any,
-                             batch_idx: int) -> None:
-        if self._start is None:
-            self._start = time.perf_counter()
+    def __init__(self, window_size: int = 10) -> None:
+        super().__init__(batch_size_fn=clips_in, length_fn=views_in, window_size=window_size)
 
-    def on_train_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: Any, batch: Any,
-                           batch_idx: int) -> None:
-        samples, views = batch_counts(batch)
-        self._samples += samples
-        self._views += views
-        every = max(int(trainer.log_every_n_steps or 1), 1)
-        if (trainer.global_step % every) or self._start is None:
+
+def clips_in(batch: Any) -> int:
+    return batch_counts(batch)[0]
+
+
+def views_in(batch: Any) -> int:
+    return batch_counts(batch)[1]
+
+
+def tensorboard(trainer: L.Trainer):
+    """The run's TensorBoard ``SummaryWriter``, or None when it logs elsewhere or not at all."""
+    return next((lg.experiment for lg in trainer.loggers if isinstance(lg, TensorBoardLogger)), None)
+
+
+class ValidationFigure(Callback):
+    """The demo's figure of one validation clip in TensorBoard at every validation (module docstring).
+
+    The clip is the first of the first validation batch (the validation loader does not shuffle, so it is the same
+    clip every time), drawn at its middle frame. Only on rank 0, never during the sanity check, only for modules whose
+    ``model`` is a pose network (``best_metric`` ``val/mpjpe``), and only with a TensorBoard logger: one extra forward
+    pass of one clip and one Agg figure per validation.
+    """
+
+    TAG = "val/figure"
+
+    def on_validation_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: Any, batch: Any,
+                                batch_idx: int, dataloader_idx: int = 0) -> None:
+        if batch_idx or dataloader_idx or trainer.sanity_checking or not trainer.is_global_zero:
             return
-        elapsed = time.perf_counter() - self._start
-        if elapsed > 0 and self._samples:
-            pl_module.log_dict({"train/samples_per_s": self._samples / elapsed, "train/views_per_s": self._views / elapsed},
-                               batch_size=max(samples, 1))
-        self._start, self._samples, self._views = time.perf_counter(), 0, 0
+        writer = tensorboard(trainer)
+        if writer is None or getattr(pl_module, "best_metric", None) != "val/mpjpe" or not isinstance(batch, EgoBatch):
+            return
+        # the viz stack (matplotlib) only when a figure is drawn
+        from epfv2_zoo.viz.io import predictions_from_model
+        from epfv2_zoo.viz.sequence import summary_panel
+        from epfv2_zoo.viz.style import figure_to_array
+
+        clip = batch.clip(0)
+        predictions = predictions_from_model(clip, pl_module(clip), pl_module.model.cfg.skeleton)
+        middle = predictions.num_frames // 2
+        title = f"{clip.clip_keys()[0]}, frame {middle}, step {trainer.global_step}"
+        image = figure_to_array(summary_panel(predictions.frame(middle), title=title))
+        writer.add_image(self.TAG, image, trainer.global_step, dataformats="HWC")
 
 
 def clip_keys(batch: Any) -> list[str]:

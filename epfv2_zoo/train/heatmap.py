@@ -149,6 +149,9 @@ class HeatmapPretrain(FusedAwareClipping, L.LightningModule):
         recipe: free-text name of the recipe, stored in checkpoints.
     """
 
+    #: the validation metric the best checkpoint keeps the lowest of (epfv2_zoo.train.callbacks.BestCheckpoint)
+    best_metric = "val/error_2d_px"
+
     def __init__(self, arch: str = "epfv2-tiny", overrides: dict[str, Any] | None = None,
                  heatmap_size: tuple[int, int] | None = None, sigma: float = 2.0, loss_weight: float = 10.0,
                  invisible_weight: float = 0.0, joints: list[int] | None = None, head_channels: int = 256,

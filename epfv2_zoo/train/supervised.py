@@ -143,6 +143,9 @@ class EPFv2Supervised(FusedAwareClipping, L.LightningModule):
         recipe: free-text name of the recipe, stored in checkpoints and model cards.
     """
 
+    #: the validation metric the best checkpoint keeps the lowest of (epfv2_zoo.train.callbacks.BestCheckpoint)
+    best_metric = "val/mpjpe"
+
     def __init__(self, arch: str = "epfv2-tiny", overrides: dict[str, Any] | None = None, init_from: str | None = None,
                  encoder_from: str | None = None, freeze_backbone: bool = False, loss: EPFv2LossConfig | None = None,
                  schedule: LossScheduleConfig | None = None, optim: OptimConfig | None = None,

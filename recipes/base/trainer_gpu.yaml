@@ -16,7 +16,11 @@ trainer:
     - class_path: epfv2_zoo.train.callbacks.LearningRate
       init_args:
         logging_interval: step     # the warm-up + decay schedule, every logged step
-    - class_path: epfv2_zoo.train.callbacks.Throughput   # train/samples_per_s, train/views_per_s
+    - class_path: epfv2_zoo.train.callbacks.Throughput   # train/device/samples_per_sec (clips), .../items_per_sec (views)
+      init_args:
+        window_size: 50               # batches the rates average over
+    - class_path: epfv2_zoo.train.callbacks.ValidationFigure   # TensorBoard image val/figure: one validation clip
+    - class_path: epfv2_zoo.train.callbacks.BestCheckpoint     # checkpoints/best.ckpt: lowest val/mpjpe (pose modules)
     - class_path: epfv2_zoo.train.callbacks.RunCheckpoint
       init_args:
         save_last: true            # <default_root_dir>/checkpoints/last.ckpt, for `--ckpt_path last`
