@@ -5,6 +5,10 @@ every other subcommand is a zoo command: a module ``epfv2_zoo.commands.<name>`` 
 ``add_arguments(parser)`` and ``run(args) -> int``, with its one-line help in :data:`ZOO_COMMANDS`. Only the command
 being run is imported, so ``epfv2 info`` never pays for Lightning and ``epfv2 --help`` imports no command at all.
 
+``epfv2 --version`` prints the package version; ``python -m epfv2_zoo`` is ``epfv2``. The zoo commands share one
+grammar (``--model NAME``, ``--device``, ``--quiet``, ``--image-size H W``, ``--split val``):
+:mod:`epfv2_zoo.commands.flags` and :mod:`epfv2_zoo.commands.device`.
+
 Errors a user can cause (bad arguments, missing files, unknown names, a rig that does not fit, an optional extra not
 installed: ``ValueError``, ``OSError``, the hub's ``HubError``, ``MissingExtraError``, argparse / jsonargparse errors) end as ONE line on stderr, ``epfv2 CMD: error:
 ...``, and exit status 2. ``--debug`` (anywhere on the command line) or ``EPFV2_DEBUG=1`` shows the traceback
@@ -22,6 +26,9 @@ from collections.abc import Sequence
 
 #: LightningCLI subcommands, handled by ``epfv2_zoo.train.cli``.
 LIGHTNING_COMMANDS = ("fit", "validate", "test", "predict")
+#: What ``--config`` takes, said above LightningCLI's own help (which calls it a path).
+CONFIG_NOTE = ("--config takes a packaged recipe's name (`epfv2 info --recipes` lists them, e.g. synthetic_small) or a "
+               "YAML file; several --config compose, later ones on top (overlays/gpu_fast, ...)")
 
 #: Zoo subcommands in the order ``--help`` lists them, with their one-line help.
 ZOO_COMMANDS: dict[str, str] = {
@@ -30,7 +37,8 @@ ZOO_COMMANDS: dict[str, str] = {
     "track": "Run a model on your own recording (frames + rig + headset poses): a predictions file (.npz / .json) and, "
              "with --viz, overlays and a 3D plot.",
     "evaluate": "Score weights on the synthetic test split beside the blank-image probe and the mean-pose baseline.",
-    "info": "Print a model's parameters per part and FLOPs per frame (torch FLOP counter) beside the paper's figures.",
+    "info": "Print a model's parameters per part and FLOPs per frame (torch FLOP counter) beside the paper's figures; "
+            "--list, --zoo and --recipes list the architectures, weights and training recipes.",
     "calibrate": "Fit a camera rig (intrinsics + headset_from_camera per camera) to a dataset's 3D-2D joint pairs.",
     "prepare": "Decode and resize a dataset (EgoBody3M, Ego4View-Syn, the synthetic rig, a frame folder) once into "
                "litdata shards for training at scale (resumable, parallel).",
@@ -97,10 +105,13 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 
 def build_parser(selected: str | None = None) -> argparse.ArgumentParser:
     """The ``epfv2`` parser; only the ``selected`` zoo command's module is imported and given its arguments."""
+    from epfv2_zoo import __version__
+
     parser = _Parser(
         prog="epfv2",
         description="EgoPoseFormer v2 model zoo: egocentric 3D body tracking from headset cameras.",
     )
+    parser.add_argument("--version", action="version", version=f"epfv2_zoo {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     if _lightning_available():
         for name in LIGHTNING_COMMANDS:
@@ -155,6 +166,8 @@ def _run_command(argv: list[str]) -> int:
     if argv and argv[0] in LIGHTNING_COMMANDS and _lightning_available():
         from epfv2_zoo.train.cli import run_lightning_cli
 
+        if "-h" in argv or "--help" in argv:
+            print(f"epfv2 {argv[0]}: {CONFIG_NOTE}\n")
         return run_lightning_cli(argv)
     parser = build_parser(argv[0] if argv and argv[0] in ZOO_COMMANDS else None)
     args = parser.parse_args(argv)

@@ -53,7 +53,7 @@ def test_tracked_joints_equal_the_batch_forward(model, recording, tmp_path, caps
     out, js = tmp_path / "p.npz", tmp_path / "p.json"
     assert main(["track", str(recording), "--rig", str(recording.parent / "rig.json"), "--poses",
                  str(recording / "poses.json"), "--out", str(out), "--json", str(js), "--viz", str(tmp_path / "viz"),
-                 "--viz-frames", "3", "--quiet"]) == 0
+                 "--viz-frames", "3", "--quiet", "--device", "cpu"]) == 0
     assert f"wrote {out}" in capsys.readouterr().out
     result = TrackOutput.load(out)
     rec = open_recording(recording, recording.parent / "rig.json", recording / "poses.json")

@@ -12,17 +12,17 @@ from epfv2_zoo.models.registry import create_model
 #: One user mistake per subcommand, and a phrase its one-line message must hold.
 BAD = {
     "demo": (["demo", "--sequences", "0", "--out", "{tmp}/demo"], "--sequences must be in [1, 8]"),
-    "info": (["info", "epfv2-r81"], "Did you mean 'epfv2-r18'"),
+    "info": (["info", "--model", "epfv2-r81"], "Did you mean 'epfv2-r18'"),
     "calibrate": (["calibrate", "egobody3m", "{tmp}/no-such-sequence", "--out", "{tmp}/rig.json"], "no-such-sequence"),
     "synth": (["synth", "--out", "{tmp}/s", "--frames", "0"], "1 sequences of 0 frames"),
     "prepare": (["prepare", "synthetic", "--recipe", "synthetic_tiny", "--split", "trian", "--out", "{tmp}/p"],
                 "unknown split 'trian'"),
     "publish": (["publish", "{tmp}/missing.ckpt", "--name", "x", "--repo-id", "me/x"], "missing.ckpt"),
-    "export": (["export", "epfv2-small-synth", "--out", "{tmp}/x.onnx", "--rig", "{tmp}/no-rig.json"], "no-rig.json"),
+    "export": (["export", "--model", "epfv2-small-synth", "--out", "{tmp}/x.onnx", "--rig", "{tmp}/no-rig.json"], "no-rig.json"),
     "bench": (["bench", "latency", "--models", "epfv2-nope"], "epfv2-nope"),
     "viz": (["viz", "--predictions", "{tmp}/missing.npz", "--out", "{tmp}/v"], "no prediction file"),
     "track": (["track", "{tmp}/no-recording", "--rig", "{tmp}/rig.json"], "no-recording does not exist"),
-    "evaluate": (["evaluate", "epfv2-small-synht"], "Did you mean 'epfv2-small-synth'"),
+    "evaluate": (["evaluate", "--model", "epfv2-small-synht"], "Did you mean 'epfv2-small-synth'"),
     "fit": (["fit", "--config", "synthetic_smal"], "Did you mean synthetic_small"),
     "validate": (["validate", "--config", "synthetic_tiny", "--trainer.max_steps", "many"], "trainer.max_steps"),
     "test": (["test", "--config", "{tmp}/nothing.yaml"], "no recipe file"),
@@ -48,10 +48,10 @@ def test_a_user_mistake_is_one_line_and_exit_status_2(command, tmp_path, capsys)
 
 def test_debug_shows_the_traceback(monkeypatch):
     with pytest.raises(ValueError, match="unknown model 'epfv2-r81'"):
-        main(["info", "epfv2-r81", "--debug"])
+        main(["info", "--model", "epfv2-r81", "--debug"])
     monkeypatch.setenv("EPFV2_DEBUG", "1")
     with pytest.raises(ValueError, match="unknown model"):
-        main(["info", "epfv2-r81"])
+        main(["info", "--model", "epfv2-r81"])
 
 
 @pytest.fixture(scope="module")

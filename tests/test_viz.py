@@ -280,7 +280,7 @@ def test_predictions_from_model(rig, clip):
 def test_cli_viz_writes_pngs_and_gif(clip, tmp_path, capsys):
     pred = save_predictions(tmp_path / "pred.npz", clip)
     out = tmp_path / "out"
-    assert main(["viz", "--predictions", str(pred), "--out", str(out), "--gif", "--dpi", "40"]) == 0
+    assert main(["viz", "--predictions", str(pred), "--out", str(out), "--video", "gif", "--dpi", "40"]) == 0
     pngs = sorted(out.glob("frame_*.png"))
     assert [p.name for p in pngs] == ["frame_0000.png", "frame_0001.png", "frame_0002.png"]
     with Image.open(out / "sequence.gif") as gif:

@@ -31,7 +31,7 @@ def published(tmp_path_factory) -> Path:
 def test_viz_model_writes_the_prediction_mode_outputs(published: Path, tmp_path: Path):
     out = tmp_path / "viz"
     assert main(["viz", "--model", str(published), "--dataset", "synthetic", "--split", "test",
-                 "--frames", str(FRAMES), "--out", str(out), "--gif", "--dpi", "30"]) == 0
+                 "--frames", str(FRAMES), "--out", str(out), "--video", "gif", "--dpi", "30", "--device", "cpu"]) == 0
     assert sorted(p.name for p in out.glob("frame_*.png")) == [f"frame_{t:04d}.png" for t in range(FRAMES)]
     with Image.open(out / "sequence.gif") as gif:
         assert sum(1 for _ in ImageSequence.Iterator(gif)) >= 1

@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from epfv2_zoo.commands.flags import add_deprecated
+from epfv2_zoo.commands.flags import add_deprecated, add_quiet
 
 #: Dataset formats this command reads.
 FORMATS = ("egobody3m",)
@@ -44,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--folds", type=int, default=5,
                         help="held-out folds: contiguous blocks of each sequence's frames (default 5)")
     parser.add_argument("--no-plots", action="store_true", help="skip the residual PNGs")
-    parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    add_quiet(parser, help="no progress lines on stderr")
 
 
 def _sequences(seq_dirs: list[str]):

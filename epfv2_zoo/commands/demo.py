@@ -14,6 +14,9 @@
 for a bounded time, publishes it into the local Hugging Face cache and loads it back by name. On a CPU that shows the
 training and publishing pipeline, not a useful model: a few minutes give the ResNet-18 fewer than a hundred
 optimiser steps, and it stays near the mean-pose baseline (the command says so before it starts).
+
+``--device`` (:mod:`epfv2_zoo.commands.device`) is where the model streams; ``--quiet`` leaves out the ``[demo]``
+status lines and keeps the results.
 """
 
 from __future__ import annotations
@@ -23,7 +26,8 @@ import json
 import time
 from pathlib import Path
 
-from epfv2_zoo.commands.flags import add_deprecated
+from epfv2_zoo.commands.device import add_device, resolve_device
+from epfv2_zoo.commands.flags import add_deprecated, add_quiet
 from epfv2_zoo.viz.rerun_log import INSTALL_HINT
 
 #: The weights the demo runs by default (bundled inside the package).
@@ -34,22 +38,27 @@ TRAIN_RECIPES = {"epfv2-r18": "synthetic_r18", "epfv2-mnv4s": "synthetic_mnv4s"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--model", default=None,
-                        help=f"weights to run (default {DEFAULT_WEIGHTS}, bundled; with --train: the record to train, "
-                             f"default {DEFAULT_TRAIN})")
+    parser.add_argument("--model", default=None, metavar="NAME",
+                        help=f"the weights to run (default {DEFAULT_WEIGHTS}, bundled; with --train: the record to "
+                             f"train, default {DEFAULT_TRAIN})")
     add_deprecated(parser, "--name", "--model", dest="model")
-    parser.add_argument("--out", default="demo_outputs", help="folder for the report, PNG and GIF")
+    parser.add_argument("--out", default="demo_outputs",
+                        help="folder for the report, PNG and GIF (default demo_outputs)")
     parser.add_argument("--sequences", type=int, default=4,
                         help="held-out test sequences of the model's recipe to stream (default 4)")
     parser.add_argument("--gif-frames", type=int, default=30, help="frames in the GIF, evenly spaced (default 30)")
     parser.add_argument("--train", action="store_true",
                         help="train a paper-sized model first (bounded; on a CPU it stays near the mean pose)")
-    parser.add_argument("--train-minutes", type=float, default=4.0, help="--train: wall-clock bound (default 4)")
-    parser.add_argument("--train-steps", type=int, default=300, help="--train: step bound (default 300)")
+    parser.add_argument("--train-minutes", type=float, default=4.0,
+                        help="--train: wall-clock bound in minutes (default 4)")
+    parser.add_argument("--train-steps", type=int, default=300, help="--train: bound in optimiser steps (default 300)")
+    add_device(parser)
+    add_quiet(parser, help="no [demo] status lines, only the results")
 
 
-def _train_and_publish(name: str, minutes: float, steps: int, out: Path) -> None:
-    """Train ``name`` with its synthetic recipe, publish it and install it in the local HF cache."""
+def _train_and_publish(name: str, minutes: float, steps: int, out: Path, say=print) -> None:
+    """Train ``name`` with its synthetic recipe, publish it and install it in the local HF cache; ``say`` prints the
+    status lines."""
     from epfv2_zoo.cli import main as cli_main
     from epfv2_zoo.hub import get_record, install_to_cache, publish_checkpoint
 
@@ -60,7 +69,7 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path) -> None
     root = out / "train"
     hh, mm = divmod(max(int(minutes * 60), 60), 3600)
     max_time = f"00:{hh:02d}:{mm // 60:02d}:{mm % 60:02d}"
-    print(f"[demo] --train: {name} with recipe {recipe}, at most {steps} steps / {max_time} (dd:hh:mm:ss).\n"
+    say(f"[demo] --train: {name} with recipe {recipe}, at most {steps} steps / {max_time} (dd:hh:mm:ss).\n"
           f"[demo] What to expect on a CPU: fewer than a hundred optimiser steps, a model still near the mean-pose "
           f"baseline. This shows the pipeline (train, publish, load by name, stream), not a useful model; the model "
           f"that learns on a CPU is the bundled {DEFAULT_WEIGHTS} (run `epfv2 demo` without --train).")
@@ -79,12 +88,12 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path) -> None
     folder = publish_checkpoint(ckpt, out / "published" / name, name, repo_id=record.repo_id,
                                 training_data=record.training_data)
     commit = install_to_cache(folder.path, record.repo_id)
-    print(f"[demo] published {name} to {folder.path} and installed it in the local Hugging Face cache as "
+    say(f"[demo] published {name} to {folder.path} and installed it in the local Hugging Face cache as "
           f"{record.repo_id}@{commit[:12]}")
 
 
 def _held_out_sequences(model, count: int):
-    """``(the model's recipe data config, the first ``count`` sequences of its synthetic test split)``."""
+    """``(the model's recipe data config, the first ``count`` sequences of its synthetic test split)``, on the CPU."""
     from epfv2_zoo.evaluation.synthetic import synthetic_config_of_recipe
     from epfv2_zoo.data.synthetic import SyntheticEgoDataset
 
@@ -124,19 +133,26 @@ def run(args: argparse.Namespace) -> int:
     from epfv2_zoo.viz.io import predictions_from_model
 
     t_start = time.perf_counter()
+    device = resolve_device(args.device)
+
+    def say(line: str) -> None:
+        if not args.quiet:
+            print(line)
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     name = args.model or (DEFAULT_TRAIN if args.train else DEFAULT_WEIGHTS)
     if args.train:
-        _train_and_publish(name, args.train_minutes, args.train_steps, out)
-    model = load(name)
+        _train_and_publish(name, args.train_minutes, args.train_steps, out, say)
+    model = load(name, map_location=device)
     info = model.hub_info
-    print(f"[demo] loaded {name} ({info.source}, {info.repo_id}@{(info.commit or '')[:12]}, sha256 "
-          f"{'verified' if info.verified else 'not pinned'})")
+    say(f"[demo] loaded {name} ({info.source}, {info.repo_id}@{(info.commit or '')[:12]}, sha256 "
+          f"{'verified' if info.verified else 'not pinned'}) on {device}")
     data_cfg, seqs = _held_out_sequences(model, args.sequences)
+    on_device = [seq.to(device) for seq in seqs]  # the metrics compare predictions and labels where they are
     seconds: list[float] = []
-    first = stream_batch(model, seqs[0], seconds=seconds)  # the figures' sequence, each step timed
-    probes = stream_probe_metrics(model, seqs, modes=("real", "blank"), pa_mpjpe=True)
+    first = stream_batch(model, on_device[0], seconds=seconds)  # the figures' sequence, each step timed
+    probes = stream_probe_metrics(model, on_device, modes=("real", "blank"), pa_mpjpe=True)
     mean_pose = mean_pose_metrics(SyntheticEgoDataset(data_cfg, "train"), seqs, model.skeleton)  # labels only
     rows = {name: probes["real"], "  with blank images": probes["blank"], "mean training pose": mean_pose}
     parts = list(dict(model.skeleton.part_groups))
@@ -144,15 +160,16 @@ def run(args: argparse.Namespace) -> int:
     frames = sum(s.num_frames for s in seqs)
     report = {"model": name, "rig": model.default_rig.name, "sequences": len(seqs), "frames": frames, "units": "cm",
               "streamed": probes["real"], "baselines": {"blank images": probes["blank"], "mean training pose": mean_pose},
-              "latency_ms_median": 1000 * latency[len(latency) // 2], "threads": torch.get_num_threads()}
+              "latency_ms_median": 1000 * latency[len(latency) // 2], "threads": torch.get_num_threads(),
+              "device": str(device)}
     print(f"\n[demo] streamed {len(seqs)} held-out synthetic sequences, {frames} frames ({model.default_rig.name}, "
           f"{model.cfg.num_views} views of {model.cfg.image_size[0]}x{model.cfg.image_size[1]}); cm, headset frame")
     print(f"  {'':<28}{'MPJPE':>7}{'MPJVE':>7}{'PA-MPJPE':>9}" + "".join(f"{p:>10}" for p in parts))
     for row_name, values in rows.items():
         print(_row(row_name, values, parts))
     print("  (blank images: every pixel set to the sequence's mean, headset poses kept; mean training pose: no input)")
-    print(f"  latency {report['latency_ms_median']:.1f} ms per frame (median, eager fp32, CPU, "
-          f"{report['threads']} threads)")
+    where = f"CPU, {report['threads']} threads" if device.type == "cpu" else str(device)
+    print(f"  latency {report['latency_ms_median']:.1f} ms per frame (median, eager fp32, {where})")
     seq = seqs[0]
     preds = predictions_from_model(seq, first, model.cfg.skeleton)
     mid = seq.num_frames // 2

@@ -1,14 +1,19 @@
-"""``epfv2 export NAME_OR_PATH --out model.onnx --mode clip|stream|encoder|decoder``: ONNX export plus a check.
+"""``epfv2 export --model NAME --out model.onnx --mode clip|stream|encoder|decoder``: ONNX export plus a check.
 
-``NAME_OR_PATH`` goes to :func:`epfv2_zoo.load` (a registered name with published weights, a Hub id or a local
-folder). ``--random-weights`` builds the registered architecture with random weights instead (for trying the
-export or timing it); then ``--views / --height / --width`` may change the input contract. With trained weights
+``--model`` goes to :func:`epfv2_zoo.load` (a registered name with published weights, a Hub id or a local
+folder; the old positional spelling still works, with a notice). ``--random-weights`` builds the registered
+architecture with random weights instead (for trying the export or timing it); then ``--views / --image-size`` may
+change the input contract. With trained weights
 they must match the model's config. The graph carries the camera models of the model's own rig (``model.default_rig``:
 the weights' ``rig.json``, or the preset's rig with ``--random-weights``); ``--rig FILE`` bakes in another rig's. After writing the file the command compares onnxruntime with the eager model (random inputs and
 a synthetic sequence; in stream mode a sequence longer than the temporal window with the state fed back) and
 prints the max abs differences; the exit status is 1 when they exceed ``--tolerance``. ``--mode encoder`` and
 ``--mode decoder`` write the two halves of the stream step (:mod:`epfv2_zoo.export.split`): run both with
 ``OnnxTracker(DECODER, encoder=ENCODER)``, or the encoder elsewhere and ``step(features=...)``.
+
+No ``--device``: the export traces on the CPU, and the check's eager reference runs there too, beside onnxruntime's
+CPU provider, so that a difference above ``--tolerance`` means the graph and not GPU arithmetic (TF32 convolutions
+alone exceed 1e-4).
 """
 
 from __future__ import annotations
@@ -17,26 +22,32 @@ import argparse
 import sys
 from pathlib import Path
 
+from epfv2_zoo.commands.flags import add_image_size, add_model, image_size, require_model
 from epfv2_zoo.export import MODES
+
+#: What ``--model`` takes.
+WEIGHTS = "a registered name, hf-hub:org/repo[@rev] or a local repo folder (with --random-weights: an architecture)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("name_or_path", metavar="NAME_OR_PATH", help="registered name, Hub id or local model folder")
+    add_model(parser, help=f"the weights to export: {WEIGHTS}", old_positional="NAME_OR_PATH")
     parser.add_argument("--out", required=True, help="the .onnx file to write")
     parser.add_argument("--mode", choices=MODES, default="clip",
                         help="clip: (B, T, V, C, H, W) clips; stream: one frame + explicit KV-cache state; encoder / "
                              "decoder: the stream step split at the backbone's features, two files for a backbone "
                              "that runs elsewhere (default clip)")
     parser.add_argument("--views", type=int, default=None, help="number of views V (default: the model's)")
-    parser.add_argument("--height", type=int, default=None, help="image height H (default: the model's)")
-    parser.add_argument("--width", type=int, default=None, help="image width W (default: the model's)")
+    add_image_size(parser, help="input image size in pixels, height and width (default: the model's)",
+                   old_height_width=True)
     parser.add_argument("--frames", type=int, default=None, help="clip length T (clip mode; default: the window)")
     parser.add_argument("--opset", type=int, default=17, help="ONNX opset (default 17)")
     parser.add_argument("--rig", default=None, help="rig file (.json/.yaml) whose camera models are baked in")
     parser.add_argument("--random-weights", action="store_true",
                         help="build the registered architecture with random weights (no download)")
     parser.add_argument("--no-check", action="store_true", help="skip the onnxruntime comparison")
-    parser.add_argument("--tolerance", type=float, default=1e-4, help="max abs difference allowed (default 1e-4)")
+    parser.add_argument("--tolerance", type=float, default=1e-4,
+                        help="max abs difference allowed between onnxruntime and eager torch, in the outputs' units "
+                             "(m for joints; default 1e-4)")
     parser.add_argument("--quantize", choices=("int8",), default=None,
                         help="also write <out>_int8.onnx: onnxruntime static QDQ quantisation (per-channel int8 "
                              "weights), calibrated on frames of the model's own rig")
@@ -51,11 +62,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _overrides(args: argparse.Namespace) -> dict:
     from epfv2_zoo.models.registry import get_config
 
-    cfg = get_config(args.name_or_path)
+    cfg = get_config(args.model)
     out: dict = {}
     if args.views is not None and args.views != cfg.num_views:
         out["num_views"] = args.views
-    size = (args.height or cfg.image_size[0], args.width or cfg.image_size[1])
+    size = image_size(args, cfg.image_size)
     if size != tuple(cfg.image_size):
         out.update(image_size=size, backbone__image_size=size)
     return out
@@ -67,16 +78,16 @@ def _load_model(args: argparse.Namespace):
 
         import torch
 
-        print(f"WARNING: {args.name_or_path}: random weights (--random-weights); the exported model is untrained",
+        print(f"WARNING: {args.model}: random weights (--random-weights); the exported model is untrained",
               file=sys.stderr)
         torch.manual_seed(0)  # the same weights on every call: an --mode encoder and a --mode decoder file pair up
-        return create_model(args.name_or_path, **_overrides(args))
+        return create_model(args.model, **_overrides(args))
     try:
         from epfv2_zoo.hub.load import load
     except ImportError:  # the Hub layer is not installed in this build
-        raise ValueError(f"cannot load weights for {args.name_or_path!r} (epfv2_zoo.hub is not available); pass "
+        raise ValueError(f"cannot load weights for {args.model!r} (epfv2_zoo.hub is not available); pass "
                          "--random-weights to export the architecture with random weights") from None
-    return load(args.name_or_path)
+    return load(args.model)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -84,13 +95,15 @@ def run(args: argparse.Namespace) -> int:
     from epfv2_zoo.export.onnx_export import export_onnx
     from epfv2_zoo.geometry.rig import Rig
 
+    require_model(args, WEIGHTS)
     if args.quantize:
         from epfv2_zoo.export.quantize import check_quantizable
 
         check_quantizable(args.mode)  # before the export, not after it
     model = _load_model(args).float().eval()
     rig = Rig.load(args.rig) if args.rig else None
-    exported = export_onnx(model, args.out, args.mode, views=args.views, height=args.height, width=args.width,
+    height, width = args.image_size or (None, None)
+    exported = export_onnx(model, args.out, args.mode, views=args.views, height=height, width=width,
                            frames=args.frames, opset=args.opset, rig=rig)
     print(f"wrote {exported.path} ({exported.mode} mode, opset {exported.opset}): {exported.views} views of "
           f"{exported.height}x{exported.width}" + (f", {exported.frames} frames" if exported.mode == "clip" else "")

@@ -9,7 +9,9 @@
 
 Common: ``--clip-len``, ``--stride``, ``--resize-mode``, ``--on-error``, ``--format raw|jpeg``, ``--workers N``.
 Each clip is exactly what the folder reader serves (the rig resized with the images, so the calibration matches the
-2D labels); a killed job resumes when the same command runs again (:mod:`epfv2_zoo.data.shards.writer`). Train on
+2D labels); ``--split val`` reads the lists' ``validation`` entry (the zoo says ``val`` everywhere; ``validation``
+is the old spelling, kept with a notice); a killed job resumes when the same command runs again
+(:mod:`epfv2_zoo.data.shards.writer`). Train on
 the result with ``data: {class_path: epfv2_zoo.train.data.ShardDataModule, init_args: {train: SHARDS, ...}}``.
 """
 
@@ -19,7 +21,11 @@ import argparse
 import json
 from pathlib import Path
 
+from epfv2_zoo.commands.flags import add_image_size, add_quiet, add_split
+
 KINDS = ("egobody3m", "ego4view", "synthetic", "folder")
+#: The splits of the EgoBody3M and Ego4View lists, in the zoo's names.
+SPLITS = ("train", "val", "test")
 
 
 def _common(p: argparse.ArgumentParser, sized: bool = True, clips: bool = True) -> None:
@@ -28,11 +34,10 @@ def _common(p: argparse.ArgumentParser, sized: bool = True, clips: bool = True) 
                    help="images as uint8 arrays (raw, default: fastest to read) or JPEG at the training size "
                         "(about 10x smaller)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(p)
     if not sized:  # the synthetic source takes its size and clips from the recipe
         return
-    p.add_argument("--image-size", type=int, nargs=2, metavar=("H", "W"), required=True,
-                   help="training size (H, W) every view is resized to")
+    add_image_size(p, required=True, help="training size in pixels, height and width, every view is resized to")
     if clips:
         p.add_argument("--clip-len", type=int, default=16, help="frames per clip (default 16)")
         p.add_argument("--stride", type=int, default=None, help="frames between clip starts (default: clip length)")
@@ -47,17 +52,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("egobody3m", help="the EgoBody3M layout (frameNNNN_cam{k}.jpg + frameNNNN.json)")
     p.add_argument("root", help="folder of sequence folders")
     p.add_argument("--rig", required=True, help="fitted rig file (epfv2 calibrate), cameras at their native sizes")
-    p.add_argument("--split", choices=("train", "validation", "test"), default="train")
+    add_split(p, default="train", choices=SPLITS, help="split of the splits file (default train)")
     p.add_argument("--splits-file", default=None, help="JSON of the split lists (default: ROOT/splits.json)")
     _common(p)
     p = sub.add_parser("ego4view", help="Ego4View-Syn (single RGB frames, 4 fisheye views)")
     p.add_argument("root", help="dataset root (split .txt files + character folders)")
     p.add_argument("--calibration", required=True, help="folder of camera_<name>.json OCamCalib files")
-    p.add_argument("--split", choices=("train", "validation", "test"), default="train")
+    add_split(p, default="train", choices=SPLITS, help="split of the dataset's lists (default train)")
     _common(p, clips=False)  # single frames
     p = sub.add_parser("synthetic", help="the built-in synthetic rig (a recipe's synthetic data config)")
     p.add_argument("--recipe", default="synthetic_r18", help="recipe whose data config to use (default synthetic_r18)")
-    p.add_argument("--split", default="train", help="synthetic split (default train)")
+    add_split(p, default="train", help="synthetic split: train, val, test, unlabeled, ... (default train)")
     _common(p, sized=False)
     p = sub.add_parser("folder", help="a folder of frames (<frame>_cam{k}.jpg), unlabeled")
     p.add_argument("root", help="folder of sequence folders")
@@ -85,6 +90,13 @@ def _synthetic_config(recipe: str):
     return SyntheticConfig(**(data.get("init_args", {}).get("config") or {}))
 
 
+def _listed(split: str) -> str:
+    """The name the EgoBody3M / Ego4View lists give a zoo split (``val`` -> ``validation``)."""
+    from epfv2_zoo.data.synthetic.export import OFFICIAL_SPLIT
+
+    return OFFICIAL_SPLIT[split]
+
+
 def build_source(args: argparse.Namespace):
     """The :class:`~epfv2_zoo.data.shards.ShardSource` the command line describes."""
     from epfv2_zoo.data.ego4view import Ego4ViewConfig
@@ -98,11 +110,11 @@ def build_source(args: argparse.Namespace):
         splits = args.splits_file or str(Path(args.root) / "splits.json")
         if not Path(splits).is_file():
             raise ValueError(f"no splits file {splits}: pass --splits-file (the official lists: egobody3m_splits.json)")
-        return ShardSource("egobody3m", EgoBody3MConfig(root=args.root, rig_file=args.rig, split=args.split,
+        return ShardSource("egobody3m", EgoBody3MConfig(root=args.root, rig_file=args.rig, split=_listed(args.split),
                                                         splits_file=splits, **_sized(args)))
     if args.kind == "ego4view":
         return ShardSource("ego4view", Ego4ViewConfig(root=args.root, calibration_dir=args.calibration,
-                                                      split=args.split, **_sized(args)))
+                                                      split=_listed(args.split), **_sized(args)))
     return ShardSource("folder", FrameFolderConfig(root=args.root, rig_file=args.rig, pattern=args.pattern,
                                                    poses_file=args.poses, **_sized(args)))
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from epfv2_zoo.commands.flags import add_image_size, add_quiet, add_split
 from epfv2_zoo.geometry.named_rigs import DEFAULT_IMAGE_SIZE
 
 FORMATS = ("egobody3m", "frames")
@@ -38,15 +39,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sequences", type=int, default=1, help="number of sequences to write (default 1)")
     parser.add_argument("--rig", choices=("default", "headset-b"), default="default",
                         help="synthetic rig (default: the EgoBody3M-like 4-camera rig)")
-    parser.add_argument("--split", default="train",
-                        help="synthetic split (train, val, test, shifted, headset_b_train, headset_b_val, headset_b_test; "
-                             "default train)")
+    add_split(parser, default="train", help="synthetic split (train, val, test, shifted, headset_b_train, "
+                                            "headset_b_val, headset_b_test; default train)")
     parser.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help=f"frames per sequence (default {DEFAULT_FRAMES})")
-    parser.add_argument("--image-size", type=int, nargs=2, metavar=("H", "W"), default=list(DEFAULT_IMAGE_SIZE),
-                        help=f"image size of every view (default {DEFAULT_IMAGE_SIZE[0]} {DEFAULT_IMAGE_SIZE[1]})")
+    add_image_size(parser, default=list(DEFAULT_IMAGE_SIZE),
+                   help=f"image size of every view in pixels, height and width (default {DEFAULT_IMAGE_SIZE[0]} "
+                        f"{DEFAULT_IMAGE_SIZE[1]})")
     parser.add_argument("--seed", type=int, default=0, help="master seed of the synthetic data (default 0)")
     parser.add_argument("--frame", type=int, default=None, help="--preview: frame to draw (default: the middle one)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(parser)
 
 
 def write_preview(path: Path, split: str, frames: int, frame: int | None, image_size: tuple[int, int], rig: str,

@@ -9,7 +9,8 @@ bar, and the predictions are written (:mod:`epfv2_zoo.tracking.output`; ``.npz``
 ``--viz DIR`` adds an overlay GIF (``--video mp4`` needs ffmpeg) and a 3D plot of the trajectory; ``--rerun out.rrd``
 a Rerun recording of every frame (:mod:`epfv2_zoo.viz.rerun_log`). ``--onnx FILE`` runs an exported file of the
 ``--model``'s weights (``epfv2 export --mode stream``, or ``--mode decoder`` with ``--encoder FILE``) in the torch-free
-runtime instead, to check a deployed graph on your recording.
+runtime instead, to check a deployed graph on your recording. ``--device`` (:mod:`epfv2_zoo.commands.device`) is
+where the torch tracker runs; the torch-free runtime runs onnxruntime on the CPU.
 """
 
 from __future__ import annotations
@@ -17,17 +18,23 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from epfv2_zoo.commands.device import DEVICE_HELP, add_device, resolve_device
+from epfv2_zoo.commands.flags import add_model, add_quiet
+
 DEFAULT_MODEL = "epfv2-small-synth"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", type=Path, help="folder of the recording's frames")
-    parser.add_argument("--rig", required=True, help="rig file (.json / .yaml) of the headset, native image sizes")
+    parser.add_argument("--rig", required=True,
+                        help="rig file (.json / .yaml) of the headset, cameras at the recording's native image sizes "
+                             "(pixels), extrinsics in metres")
     parser.add_argument("--poses", default=None,
                         help="headset poses (.json / .csv, world_from_headset in metres); optional for "
                              "--layout egobody3m (then the frame JSONs' poses)")
-    parser.add_argument("--model", default=DEFAULT_MODEL,
-                        help=f"weight name, hf-hub:org/repo[@rev] or repo folder (default {DEFAULT_MODEL})")
+    add_model(parser, default=DEFAULT_MODEL,
+              help=f"the weights to run: a weight name, hf-hub:org/repo[@rev] or a repo folder (default "
+                   f"{DEFAULT_MODEL})")
     parser.add_argument("--out", type=Path, default=None,
                         help="predictions file (.npz; default <recording>/predictions.npz)")
     parser.add_argument("--json", type=Path, default=None, help="also write the predictions as JSON here")
@@ -38,12 +45,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="device frame of the poses: zoo (x left, y up, z forward; default) or openxr "
                              "(x right, y up, z back: OpenXR / ARKit / ARCore)")
     parser.add_argument("--frame-timestamps", default=None,
-                        help="frame,timestamp CSV for a timestamped poses file (default: frame names are times)")
+                        help="frame,timestamp CSV (seconds) for a timestamped poses file (default: frame names are "
+                             "times)")
     parser.add_argument("--resize-mode", choices=("resize", "pad"), default="resize",
-                        help="how each view is fitted to the model's input size (default resize)")
+                        help="how each view is fitted to the model's input size: stretch per axis (resize, default) "
+                             "or keep the aspect and pad")
     parser.add_argument("--viz", type=Path, default=None, help="also write overlay.gif and trajectory.png here")
-    parser.add_argument("--viz-frames", type=int, default=30, help="frames in the overlay (default 30)")
-    parser.add_argument("--video", choices=("gif", "mp4"), default="gif", help="overlay format (mp4 needs ffmpeg)")
+    parser.add_argument("--viz-frames", type=int, default=30,
+                        help="frames in the overlay, evenly spaced over the recording (default 30)")
+    parser.add_argument("--video", choices=("gif", "mp4"), default="gif",
+                        help="--viz: overlay format, gif (default) or mp4 (needs ffmpeg)")
     parser.add_argument("--rerun", type=Path, default=None,
                         help="also write a Rerun recording (.rrd): views, 3D body, headset, uncertainty per frame "
                              "(needs rerun-sdk: pip install 'epfv2_zoo[viz]')")
@@ -56,7 +67,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the torch-free runtime instead of the torch tracker")
     parser.add_argument("--encoder", type=Path, default=None,
                         help="with a decoder-mode --onnx: its encoder file (--mode encoder, float32 or int8)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_device(parser, help=f"{DEVICE_HELP}; the torch tracker only (--onnx runs on the CPU)")
+    add_quiet(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -71,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--json must end in .json, got {args.json}")
     if args.viz_frames < 1:
         raise ValueError(f"--viz-frames must be >= 1, got {args.viz_frames}")
+    device = resolve_device(args.device)
     if args.rerun is not None:
         from epfv2_zoo.viz.rerun_log import require_rerun
 
@@ -79,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--rerun must end in .rrd, got {args.rerun}")
     recording = open_recording(args.recording, args.rig, args.poses, layout=args.layout, pattern=args.pattern,
                                pose_frame=args.pose_frame, frame_timestamps=args.frame_timestamps)
-    model = load(args.model)
+    model = load(args.model, map_location=device if args.onnx is None else "cpu")  # --onnx: weights only compared
     model_rig(model, recording, args.resize_mode)  # the rig must fit the model before any frame is read
     print(f"[track] {recording.num_frames} frames of {recording.rig.num_views} cameras from {recording.folder}; "
           f"model {args.model} ({model.cfg.num_views} views of {model.cfg.image_size[0]}x{model.cfg.image_size[1]})")
