@@ -1,11 +1,13 @@
 """epfv2_zoo: a model zoo for egocentric 3D human motion estimation, built around EgoPoseFormer v2.
 
-Public entry points (imported lazily, so ``import epfv2_zoo`` stays cheap and never imports Lightning):
+Public entry points (imported lazily, so ``import epfv2_zoo`` stays cheap and never imports Lightning). Names follow
+timm: an architecture (``epfv2-small``) and its weights ``arch.tag`` (``epfv2-small.synth``); a bare architecture
+name means its default tag.
 
-* :func:`list_models` (architectures; ``pretrained=True``: loadable weights), :func:`create_model`,
-  :func:`get_config` — the architecture registry;
-* :func:`load` — an architecture with its weights, rig and provenance through the Hugging Face Hub (or bundled
-  inside the package: ``load("epfv2-small-synth")`` works offline); :func:`list_weights` — every weight record;
+* :func:`list_models` (``filter`` wildcard; ``pretrained=True``: weights that load), :func:`create_model` (random
+  weights, or ``pretrained=True``), :func:`get_config` (the typed config of an architecture);
+* :func:`load` — weights with their rig and provenance, from the Hugging Face Hub, a folder, or bundled inside the
+  package (``load("epfv2-small.synth")`` works offline); :func:`list_weights` — every weight record;
 * :class:`EPFv2Config`, :class:`EPFv2` — the typed config and the network.
 """
 
@@ -19,7 +21,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "list_models": "epfv2_zoo.api",
     "list_weights": "epfv2_zoo.hub.records",
-    "create_model": "epfv2_zoo.models.registry",
+    "create_model": "epfv2_zoo.api",
     "get_config": "epfv2_zoo.models.registry",
     "EPFv2Config": "epfv2_zoo.models.config",
     "EPFv2": "epfv2_zoo.models.epfv2",

@@ -1,7 +1,7 @@
-"""The weights bundled inside the package: offline load through the HF cache with hash checks, and the card's numbers
-measured again from them.
+"""The weights bundled inside the package: offline load straight from the package with hash checks (the Hugging Face
+cache untouched), and the card's numbers measured again from them.
 
-The card of ``epfv2-small-synth`` states its synthetic test metrics beside the blank-image probe and the mean pose;
+The card of ``epfv2-small.synth`` states its synthetic test metrics beside the blank-image probe and the mean pose;
 the test re-measures every one of them from the bundled weights with the card's own command (``epfv2 evaluate``, the
 whole 8-sequence test split: about 10 s). Tolerance: 0.05 (cm, or the metric's unit): the measurement is the same
 code on the same data, so only float32 summation order across CPUs and thread counts moves it.
@@ -10,22 +10,25 @@ code on the same data, so only float32 summation order across CPUs and thread co
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
+import sys
 
 import pytest
 import torch
-from huggingface_hub import constants, scan_cache_dir
+from huggingface_hub import constants
 
 import epfv2_zoo
 from epfv2_zoo.evaluation.synthetic import evaluate_synthetic, synthetic_config_of_recipe
 from epfv2_zoo.hub import HashMismatchError, RepoFormatError, get_record, load
-from epfv2_zoo.hub.bundled import WEIGHTS_DIR, bundled_folder, install_bundled
-from epfv2_zoo.hub.local_repo import file_sha256, folder_commit, repo_cache_folder
+from epfv2_zoo.hub.bundled import WEIGHTS_DIR, bundled_folder
+from epfv2_zoo.hub.local_repo import file_sha256, folder_commit
 from epfv2_zoo.hub.repo_config import RepoConfig
 
-NAME = "epfv2-small-synth"
+NAME = "epfv2-small.synth"
 #: Every weight that ships inside the package: the zoo's default and the two Table 1 baselines at its size.
-BUNDLED = (NAME, "epfv1-small", "egobody3m-lstm-small")
+BUNDLED = (NAME, "epfv1-small.synth", "egobody3m-lstm-small.synth")
 TOLERANCE = 0.05
 
 
@@ -71,36 +74,45 @@ def test_the_bundled_weights_keep_the_wheel_small():
     assert total < 30 * 2**20  # the wheel (compressed) stays under 40 MB with the rest of the package
 
 
-def test_load_on_an_empty_cache_offline_goes_through_the_hub_cache(empty_cache):
+def test_load_reads_the_package_and_checks_every_file(empty_cache):
     model = load(NAME)
     info = model.hub_info
     assert info.source == "bundled" and info.verified and info.commit == get_record(NAME).revision
+    assert info.folder == WEIGHTS_DIR / NAME and info.name == NAME
     assert model.provenance.source == "bundled" and model.default_rig.name == "synthetic_egobody3m"
     assert not model.training and model.cfg.name == "epfv2-small"
-    # huggingface_hub itself sees the snapshot: the same cache a download fills
-    repos = {r.repo_id: r for r in scan_cache_dir(empty_cache).repos}
-    assert {rev.commit_hash for rev in repos[get_record(NAME).repo_id].revisions} == {info.commit}
-    again = load(NAME)  # the second load reads the cache, no reinstall
-    for k, v in model.state_dict().items():
-        assert torch.equal(again.state_dict()[k], v), k
+    assert not empty_cache.exists()  # nothing was installed into the Hugging Face cache
 
 
-def test_a_corrupted_cached_file_is_refused(empty_cache):
-    load(NAME)
-    blob = next(p for p in (repo_cache_folder(get_record(NAME).repo_id) / "blobs").iterdir()
-                if p.stat().st_size > 100_000)
-    blob.write_bytes(blob.read_bytes()[:-4] + b"\0\0\0\0")
+def test_loading_bundled_weights_leaves_the_hugging_face_home_empty(tmp_path):
+    """A fresh interpreter whose HF_HOME is an empty folder: ``load`` writes nothing there (no made-up repo)."""
+    home = tmp_path / "hf-home"
+    home.mkdir()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("HF_")}
+    env.update(HF_HOME=str(home), HF_HUB_OFFLINE="1", OMP_NUM_THREADS="1")
+    code = f"import epfv2_zoo; m = epfv2_zoo.load({NAME!r}); assert m.hub_info.source == 'bundled'"
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert list(home.rglob("*")) == []
+
+
+def test_a_corrupted_bundled_file_is_refused(empty_cache, tmp_path, monkeypatch):
+    fake = tmp_path / "weights"
+    shutil.copytree(WEIGHTS_DIR, fake)
+    weights = fake / NAME / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:-4] + b"\0\0\0\0")
+    monkeypatch.setattr("epfv2_zoo.hub.bundled.WEIGHTS_DIR", fake)
     with pytest.raises(HashMismatchError, match="model.safetensors has sha256"):
         load(NAME)
 
 
-def test_a_package_folder_that_disagrees_with_its_record_is_refused(empty_cache, tmp_path, monkeypatch):
+def test_a_bundled_folder_missing_a_file_is_refused(tmp_path, monkeypatch):
     fake = tmp_path / "weights"
     shutil.copytree(WEIGHTS_DIR, fake)
-    (fake / NAME / "README.md").write_text("edited")
+    (fake / NAME / "rig.json").unlink()
     monkeypatch.setattr("epfv2_zoo.hub.bundled.WEIGHTS_DIR", fake)
-    with pytest.raises(RepoFormatError, match="package data and its record disagree"):
-        install_bundled(get_record(NAME))
+    with pytest.raises(RepoFormatError, match=r"missing \['rig.json'\].*install is broken"):
+        load(NAME)
 
 
 @pytest.mark.parametrize("name", BUNDLED)
@@ -126,11 +138,11 @@ def test_evaluate_command_writes_the_publishable_metrics_file(empty_cache, tmp_p
     from epfv2_zoo.cli import main
 
     out = tmp_path / "metrics.json"
-    assert main(["evaluate", NAME, "--test-sequences", "2", "--no-progress", "--out", str(out)]) == 0
+    assert main(["evaluate", "--model", NAME, "--test-sequences", "2", "--quiet", "--device", "cpu", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "| this model (its own images) |" in printed and "| mean training pose |" in printed
     data = json.loads(out.read_text())
-    assert data["command"] == f"epfv2 evaluate {NAME} --test-sequences 2" and data["split"] == "test"
+    assert data["command"] == f"epfv2 evaluate --model {NAME} --test-sequences 2" and data["split"] == "test"
     assert set(data["baselines"]) == {"blank images", "another clip's images", "mean training pose"}
     assert "2 held-out subjects" in data["dataset"] and "streamed frame by frame" in data["dataset"] and not any(k.endswith("_expected") for k in data["values"])
 
@@ -139,15 +151,15 @@ def test_evaluate_on_held_out_motion_kinds(empty_cache, tmp_path, capsys):
     from epfv2_zoo.cli import main
 
     out = tmp_path / "held_out.json"
-    argv = ["evaluate", NAME, "--split", "held_out", "--motion-kinds", "wide", "--held-out-kinds", "crawl,jump",
-            "--test-sequences", "2", "--no-progress", "--out", str(out)]
+    argv = ["evaluate", "--model", NAME, "--split", "held_out", "--motion-kinds", "wide", "--held-out-kinds", "crawl,jump",
+            "--test-sequences", "2", "--quiet", "--out", str(out)]
     assert main(argv) == 0
     data = json.loads(out.read_text())
     assert data["split"] == "held_out" and "motion kinds crawl, jump only" in data["dataset"]
-    assert data["command"] == (f"epfv2 evaluate {NAME} --split held_out --motion-kinds wide "
+    assert data["command"] == (f"epfv2 evaluate --model {NAME} --split held_out --motion-kinds wide "
                                "--held-out-kinds crawl,jump --test-sequences 2")
     # the bundled model never saw crawling or jumping, and still beats the mean training pose on them
     assert data["values"]["mpjpe"] < data["baselines"]["mean training pose"]["mpjpe"]
     capsys.readouterr()
-    assert main(["evaluate", NAME, "--split", "held_out", "--no-progress"]) == 2
+    assert main(["evaluate", "--model", NAME, "--split", "held_out", "--quiet"]) == 2
     assert "--held-out-kinds" in capsys.readouterr().err

@@ -18,7 +18,7 @@ BASELINES = {"mean training pose": {"mpjpe": 18.34, "mpjve": 1.37}}
 DATASET_ID = "example-org/egobody3m"  # a Hub dataset id, as a record on real data would name it
 
 
-def _repo(name="epfv2-r18", metrics=None, lic=None, teacher=None, pretrained=False, baselines=None) -> RepoConfig:
+def _repo(name="epfv2-r18.synth", metrics=None, lic=None, teacher=None, pretrained=False, baselines=None) -> RepoConfig:
     rec = get_record(name)
     model = get_config(rec.architecture, backbone__pretrained=pretrained)
     return RepoConfig(name=name, architecture=rec.architecture, model=model,
@@ -29,14 +29,14 @@ def _repo(name="epfv2-r18", metrics=None, lic=None, teacher=None, pretrained=Fal
                       license=lic or LicenseInfo(rec.license, rec.license_name, rec.license_link))
 
 
-def _on_hub_dataset(name="epfv2-r18"):
+def _on_hub_dataset(name="epfv2-r18.synth"):
     return dataclasses.replace(get_record(name), datasets=(DATASET_ID,))
 
 
 def test_card_of_a_random_init_run_claims_no_base_model():
     repo = _repo(metrics=METRICS, baselines=BASELINES)
-    text = C.render_card(repo, get_record("epfv2-r18"), num_parameters=12_200_000)
-    data = C.check_card(text, repo, get_record("epfv2-r18"))
+    text = C.render_card(repo, get_record("epfv2-r18.synth"), num_parameters=12_200_000)
+    data = C.check_card(text, repo, get_record("epfv2-r18.synth"))
     assert data.base_model is None and "base_model" not in text.split("---")[1]
     assert "trained from random initialisation (no pretrained weights)" in text
     # metrics on data without a Hub dataset id stay in the body: no model-index with a made-up dataset
@@ -61,7 +61,7 @@ def test_card_of_a_pretrained_backbone_run_on_a_hub_dataset():
     assert data.datasets == [DATASET_ID] and data.license == "apache-2.0" and "epfv2_zoo" in data.tags
 
 
-@pytest.mark.parametrize("name", ["epfv2-r18", "epfv2-r18-sf", "epfv2-dinov3-b", "epfv2-mnv4s-als"])
+@pytest.mark.parametrize("name", ["epfv2-r18.synth", "epfv2-r18-sf.ego4view", "epfv2-dinov3-b.synth", "epfv2-mnv4s.als"])
 def test_unmeasured_card_says_so(name):
     repo = _repo(name)
     text = C.render_card(repo, get_record(name), num_parameters=1000)
@@ -71,11 +71,11 @@ def test_unmeasured_card_says_so(name):
 
 
 def test_dinov3_card_carries_its_license():
-    repo = _repo("epfv2-mnv4s-als")
-    data = C.check_card(C.render_card(repo, get_record("epfv2-mnv4s-als"), num_parameters=10), repo)
+    repo = _repo("epfv2-mnv4s.als")
+    data = C.check_card(C.render_card(repo, get_record("epfv2-mnv4s.als"), num_parameters=10), repo)
     assert (data.license, data.license_name) == ("other", "dinov3-license")
-    text = C.render_card(repo, get_record("epfv2-mnv4s-als"), num_parameters=10)
-    assert "DINOv3 License's terms apply" in text and "Teacher (auto-labeling system): `epfv2-dinov3-b`" in text
+    text = C.render_card(repo, get_record("epfv2-mnv4s.als"), num_parameters=10)
+    assert "DINOv3 License's terms apply" in text and "Teacher (auto-labeling system): `epfv2-dinov3-b.synth`" in text
     assert "distillation" in data.tags
 
 
@@ -116,9 +116,9 @@ def test_repo_config_round_trip_is_strict():
 
 
 @pytest.mark.parametrize("name, family, stream, pose", [
-    ("epfv2-r18", "(EgoPoseFormer v2)", "with the temporal KV cache", "required"),
-    ("epfv1-r18", "(EgoPoseFormer v1, a Table 1 baseline)", "no temporal model", "optional"),
-    ("egobody3m-lstm-r18", "(the EgoBody3M LSTM model, a Table 1 baseline)", "carrying the LSTM state", "required"),
+    ("epfv2-r18.synth", "(EgoPoseFormer v2)", "with the temporal KV cache", "required"),
+    ("epfv1-r18.synth", "(EgoPoseFormer v1, a Table 1 baseline)", "no temporal model", "optional"),
+    ("egobody3m-lstm-r18.synth", "(the EgoBody3M LSTM model, a Table 1 baseline)", "carrying the LSTM state", "required"),
 ])
 def test_card_describes_the_network_it_was_built_from(name, family, stream, pose):
     text = C.render_card(_repo(name), get_record(name), num_parameters=1_000_000)

@@ -38,7 +38,7 @@ from epfv2_zoo.hub.local_repo import file_sha256
 from epfv2_zoo.models.registry import create_model
 
 REPO_ID = "local-test/epfv2-test-tiny"
-NAME = "epfv2-test-tiny"
+NAME = "epfv2-tiny.test"
 
 
 def fixed_input(rig):
@@ -68,10 +68,10 @@ def hub(tmp_path_factory, tiny_model_and_rig, write_checkpoint, facts):
     pinned = {f: folder.sha256[f] for f in R.REPO_FILES}
     (records / f"{NAME}.yaml").write_text(yaml.safe_dump(facts(NAME, REPO_ID, revision=commit, files=pinned)))
     bad = dict(pinned, **{"model.safetensors": "0" * 64})
-    (records / "epfv2-test-bad.yaml").write_text(yaml.safe_dump(facts("epfv2-test-bad", REPO_ID, revision=commit,
+    (records / "epfv2-tiny.bad.yaml").write_text(yaml.safe_dump(facts("epfv2-tiny.bad", REPO_ID, revision=commit,
                                                                       files=bad)))
-    (records / "epfv2-test-untrained.yaml").write_text(
-        yaml.safe_dump(facts("epfv2-test-untrained", "local-test/untrained", status="not yet trained")))
+    (records / "epfv2-tiny.untrained.yaml").write_text(
+        yaml.safe_dump(facts("epfv2-tiny.untrained", "local-test/untrained", status="not yet trained")))
     return dict(root=root, model=model, rig=rig, folder=folder.path, cache=cache, commit=commit, records=records)
 
 
@@ -149,25 +149,27 @@ def test_load_hf_hub_id_and_commit(hub):
 
 def test_hash_mismatch(hub, records_env):
     with pytest.raises(HashMismatchError, match="model.safetensors has sha256 .* record pins 0000"):
-        load("epfv2-test-bad", cache_dir=hub["cache"])
+        load("epfv2-tiny.bad", cache_dir=hub["cache"])
 
 
 def test_unpublished_record_loads_a_local_install_or_says_not_trained(hub, records_env, tmp_path):
     cache = tmp_path / "cache"
     with pytest.raises(NotYetTrainedError, match="not yet trained: no weights for it exist anywhere.*epfv2 demo"):
-        load("epfv2-test-untrained", cache_dir=cache)
+        load("epfv2-tiny.untrained", cache_dir=cache)
     install_to_cache(hub["folder"], "local-test/untrained", cache_dir=cache)
-    model = load("epfv2-test-untrained", cache_dir=cache)
+    model = load("epfv2-tiny.untrained", cache_dir=cache)
     assert model.hub_info.source == "cache" and "unpinned" in model.hub_info.notes[0]
 
 
 def test_real_record_not_yet_trained(tmp_path):
-    with pytest.raises(NotYetTrainedError, match="'epfv2-r18' is not yet trained"):
-        load("epfv2-r18", cache_dir=tmp_path)
+    with pytest.raises(NotYetTrainedError, match="'epfv2-r18.synth' is not yet trained.*a planned weight"):
+        load("epfv2-r18", cache_dir=tmp_path)  # the bare architecture: its default tag
+    with pytest.raises(NotYetTrainedError, match="'epfv2-tiny' has no weights.*create_model\\('epfv2-tiny'\\)"):
+        load("epfv2-tiny", cache_dir=tmp_path)  # neither trained nor planned
 
 
 def test_unknown_name(tmp_path):
-    with pytest.raises(UnknownModelError, match="Did you mean 'epfv2-r18'"):
+    with pytest.raises(UnknownModelError, match="Did you mean 'epfv2-r18"):
         load("epfv2-r81")
     with pytest.raises(UnknownModelError, match="hf-hub:some/folder"):
         load("some/folder")
@@ -250,16 +252,16 @@ def test_bad_folders_and_configs(hub, tmp_path):
 
 
 def test_a_weight_name_means_the_registered_weights_beside_a_folder_of_that_name(tmp_path, monkeypatch):
-    """`epfv2 demo --out epfv2-small-synth` makes such a folder: the name still loads the bundled weights, the folder
+    """`epfv2 demo --out epfv2-small.synth` makes such a folder: the name still loads the bundled weights, the folder
     is reached as a path, and the ambiguity is said."""
     monkeypatch.setattr(constants, "HF_HUB_CACHE", str(tmp_path / "cache"))
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "epfv2-small-synth").mkdir()
+    (tmp_path / "epfv2-small.synth").mkdir()
     with pytest.warns(UserWarning, match="a weight name and a folder here"):
-        model = load("epfv2-small-synth")
+        model = load("epfv2-small.synth")
     assert model.hub_info.source == "bundled"
     with pytest.raises(RepoFormatError, match="config.json is missing"):
-        load("./epfv2-small-synth")
+        load("./epfv2-small.synth")
 
 
 def test_checkpoint_errors(hub, tmp_path, write_checkpoint):
@@ -281,15 +283,16 @@ def test_checkpoint_errors(hub, tmp_path, write_checkpoint):
     torch.save(data, ckpt)
     with pytest.raises(WeightsMismatchError, match="shape mismatches"):
         publish_checkpoint(ckpt, tmp_path / "o", "x", training_data="t")
-    with pytest.raises(RepoFormatError, match="record 'epfv2-r18' is architecture 'epfv2-r18'.*'epfv2-tiny'"):
-        publish_checkpoint(write_checkpoint(tmp_path / "e.ckpt", model, rig), tmp_path / "o", "epfv2-r18")
+    with pytest.raises(RepoFormatError, match="record 'epfv2-r18.synth' is architecture 'epfv2-r18'.*'epfv2-tiny'"):
+        publish_checkpoint(write_checkpoint(tmp_path / "e.ckpt", model, rig), tmp_path / "o", "epfv2-r18.synth")
 
 
 def test_epfv2_r18_by_name_from_a_local_install(tmp_path):
-    """The real record: a (random-weight) epfv2-r18 published and installed locally loads as load("epfv2-r18")."""
+    """The planned weight: a (random-weight) epfv2-r18.synth published and installed locally loads as
+    load("epfv2-r18") (what `epfv2 demo --train` does)."""
     rigs = pytest.importorskip("epfv2_zoo.data.synthetic.rigs")
     model = create_model("epfv2-r18").eval()
-    folder = publish_model(model, rigs.default_rig((256, 320)), tmp_path / "r18", "epfv2-r18")
+    folder = publish_model(model, rigs.default_rig((256, 320)), tmp_path / "r18", "epfv2-r18.synth")
     assert "trained locally; not published on the Hub" in (folder.path / "README.md").read_text()
     commit = install_to_cache(folder.path, R.get_record("epfv2-r18").repo_id, cache_dir=tmp_path / "cache")
     loaded = load("epfv2-r18", cache_dir=tmp_path / "cache")

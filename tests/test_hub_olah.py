@@ -91,12 +91,12 @@ def test_load_through_a_self_hosted_mirror(mirror, facts):
     endpoint, commit, published, model, tmp_path = mirror
     pinned = {f: published.sha256[f] for f in R.REPO_FILES}
     (tmp_path / "records").mkdir()
-    (tmp_path / "records" / "tiny-mirrored.yaml").write_text(
-        yaml.safe_dump(facts("tiny-mirrored", "local-test/tiny", revision=commit, files=pinned)))
+    (tmp_path / "records" / "epfv2-tiny.mirrored.yaml").write_text(
+        yaml.safe_dump(facts("epfv2-tiny.mirrored", "local-test/tiny", revision=commit, files=pinned)))
     torch.save(model.state_dict(), tmp_path / "expected.pt")
     script = textwrap.dedent(f"""
         import torch, epfv2_zoo
-        model = epfv2_zoo.load("tiny-mirrored")
+        model = epfv2_zoo.load("epfv2-tiny.mirrored")
         assert model.hub_info.verified and model.hub_info.commit == {commit!r}, model.hub_info
         expected = torch.load({str(tmp_path / 'expected.pt')!r}, weights_only=True)
         assert all(torch.equal(v, expected[k]) for k, v in model.state_dict().items())
@@ -116,10 +116,10 @@ def test_revisions_over_http_commit_moved_branch_missing_revision_corruption(mir
     (tmp_path / "records").mkdir()
     pinned = {f: published.sha256[f] for f in R.REPO_FILES}
     wrong = dict(pinned, **{"model.safetensors": "0" * 64})
-    (tmp_path / "records" / "tiny-wrong-hash.yaml").write_text(
-        yaml.safe_dump(facts("tiny-wrong-hash", "local-test/tiny", revision=first, files=wrong)))
-    (tmp_path / "records" / "tiny-pinned.yaml").write_text(
-        yaml.safe_dump(facts("tiny-pinned", "local-test/tiny", revision=first, files=pinned)))
+    (tmp_path / "records" / "epfv2-tiny.wrong_hash.yaml").write_text(
+        yaml.safe_dump(facts("epfv2-tiny.wrong_hash", "local-test/tiny", revision=first, files=wrong)))
+    (tmp_path / "records" / "epfv2-tiny.pinned.yaml").write_text(
+        yaml.safe_dump(facts("epfv2-tiny.pinned", "local-test/tiny", revision=first, files=pinned)))
     env = {k: v for k, v in os.environ.items() if k != "HF_HUB_OFFLINE"}
     env.update(HF_ENDPOINT=endpoint, HF_HUB_CACHE=str(tmp_path / "hf_cache"), HF_HOME=str(tmp_path / "hf_home"),
                **{R.RECORDS_ENV: str(tmp_path / "records")})
@@ -142,7 +142,7 @@ def test_revisions_over_http_commit_moved_branch_missing_revision_corruption(mir
     before = run(f"""
         print(json.dumps({{"main": outcome("hf-hub:local-test/tiny"), "commit": outcome("hf-hub:local-test/tiny@{first}"),
                           "missing": outcome("hf-hub:local-test/tiny@no-such-branch"),
-                          "wrong": outcome("tiny-wrong-hash")}}))
+                          "wrong": outcome("epfv2-tiny.wrong_hash")}}))
     """)
     assert before["main"]["commit"] == first and before["commit"]["commit"] == first
     assert before["missing"]["error"] == "RevisionNotFoundError" and "no-such-branch" in before["missing"]["message"]
@@ -157,7 +157,7 @@ def test_revisions_over_http_commit_moved_branch_missing_revision_corruption(mir
     second = _git(repo, "rev-parse", "HEAD")
     after = run(f"""
         print(json.dumps({{"main": outcome("hf-hub:local-test/tiny"), "old": outcome("hf-hub:local-test/tiny@{first}"),
-                          "pinned": outcome("tiny-pinned")}}))
+                          "pinned": outcome("epfv2-tiny.pinned")}}))
     """)
     assert after["main"]["commit"] == second != first and after["main"]["w"] != before["main"]["w"]
     assert after["old"]["commit"] == first and after["old"]["w"] == before["main"]["w"]
@@ -166,5 +166,5 @@ def test_revisions_over_http_commit_moved_branch_missing_revision_corruption(mir
     snapshot = tmp_path / "hf_cache" / "models--local-test--tiny" / "snapshots" / first / "model.safetensors"
     blob = snapshot.resolve()
     blob.write_bytes(blob.read_bytes()[:-8] + b"\0" * 8)
-    corrupted = run("""print(json.dumps({"pinned": outcome("tiny-pinned")}))""")
+    corrupted = run("""print(json.dumps({"pinned": outcome("epfv2-tiny.pinned")}))""")
     assert corrupted["pinned"]["error"] == "HashMismatchError", corrupted

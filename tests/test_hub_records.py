@@ -1,4 +1,5 @@
-"""Weight records = model_cards/<name>.yaml facts files: schema, honesty of unpublished records, licenses."""
+"""Weight records = model_cards/<arch>.<tag>.yaml facts files (planned ones in model_cards/planned/): schema, honesty
+of planned weights, licenses."""
 
 from __future__ import annotations
 
@@ -9,25 +10,26 @@ from epfv2_zoo.hub.errors import RepoFormatError, UnknownModelError
 from epfv2_zoo.models.backbones import get_backbone_spec
 from epfv2_zoo.models.registry import get_config, list_models
 
-#: Records of weights that do not exist yet (not trained anywhere), and the weights that ship inside the package.
-UNTRAINED_NAMES = ["epfv2-dinov3-b", "epfv2-mnv4s", "epfv2-mnv4s-als", "epfv2-r18", "epfv2-r18-als", "epfv2-r18-sf",
-                   "epfv2-r50", "epfv1-r18", "egobody3m-lstm-r18"]
-BUNDLED_NAMES = ["egobody3m-lstm-small", "epfv1-small", "epfv2-small-synth"]
-DINOV3_DERIVED = {"epfv2-dinov3-b", "epfv2-r18-als", "epfv2-mnv4s-als"}
+#: Planned weights (not trained anywhere: no record), and the weights that ship inside the package (records).
+UNTRAINED_NAMES = ["egobody3m-lstm-r18.synth", "epfv1-r18.synth", "epfv2-dinov3-b.synth", "epfv2-mnv4s.als",
+                   "epfv2-mnv4s.synth", "epfv2-r18-sf.ego4view", "epfv2-r18.als", "epfv2-r18.synth", "epfv2-r50.synth"]
+BUNDLED_NAMES = ["egobody3m-lstm-small.synth", "epfv1-small.synth", "epfv2-small.synth"]
+DINOV3_DERIVED = {"epfv2-dinov3-b.synth", "epfv2-r18.als", "epfv2-mnv4s.als"}
 
 
 def _facts(**changes):
-    base = R.read_facts_file(R.MODEL_CARDS_DIR / "epfv2-r18.yaml")
+    base = R.read_facts_file(R.PLANNED_DIR / "epfv2-r18.synth.yaml")
     data = {k: getattr(base, k) for k in R._FACT_KEYS}
     data["datasets"] = list(data["datasets"])
     data.update(changes)
     return data
 
 
-def test_every_published_name_has_a_record(monkeypatch):
+def test_records_are_the_weights_that_exist_and_planned_ones_are_apart(monkeypatch):
     monkeypatch.delenv(R.RECORDS_ENV, raising=False)
-    assert R.list_weights() == sorted(UNTRAINED_NAMES + BUNDLED_NAMES)
-    assert R.list_weights(loadable=True) == BUNDLED_NAMES
+    assert R.list_weights() == R.list_weights(loadable=True) == BUNDLED_NAMES
+    assert R.list_planned() == UNTRAINED_NAMES
+    assert {p.stem for p in R.PLANNED_DIR.glob("*.yaml")} == set(UNTRAINED_NAMES)
 
 
 @pytest.mark.parametrize("name", UNTRAINED_NAMES + BUNDLED_NAMES)
@@ -41,7 +43,8 @@ def test_record_is_consistent_with_the_registry(name):
                                                                         tuple(cfg.image_size))
     assert len(contract.mean) == contract.channels and contract.value_range == (0.0, 1.0)
     if rec.teacher is not None:
-        assert rec.teacher in R.list_weights() and rec.name.endswith("-als")
+        assert rec.teacher in R.list_weights() + R.list_planned() and rec.name.endswith(".als")
+    assert rec.name.rpartition(".")[0] == rec.architecture  # arch.tag
 
 
 @pytest.mark.parametrize("name", UNTRAINED_NAMES)
@@ -80,6 +83,9 @@ def test_dinov3_backbone_license_agrees_with_timm():
     ({"metrics": {"mpjpe": 4.0}}, "not yet trained"),
     ({"status": "local-only", "metrics": {"mpjpe": 4.0}}, "metrics_command"),
     ({"license": "other"}, "license_name"),
+    ({"name": "epfv2-r18-synth"}, "named '<architecture>.<tag>'"),
+    ({"name": "epfv2-r50.synth"}, "named '<architecture>.<tag>'"),
+    ({"name": "epfv2-r18.Synth-2"}, "named '<architecture>.<tag>'"),
 ])
 def test_strict_schema(changes, message):
     with pytest.raises(RepoFormatError, match=message):
@@ -102,17 +108,30 @@ def test_published_record_needs_every_hash():
 def test_records_env_adds_and_overrides(tmp_path, monkeypatch):
     import yaml
 
-    extra = _facts(name="my-weights", repo_id="me/my-weights")
-    (tmp_path / "my-weights.yaml").write_text(yaml.safe_dump(extra))
+    extra = _facts(name="epfv2-r18.mine", repo_id="me/my-weights", status="local-only")
+    (tmp_path / "epfv2-r18.mine.yaml").write_text(yaml.safe_dump(extra))
     override = _facts(summary="overridden")
-    (tmp_path / "epfv2-r18.yaml").write_text(yaml.safe_dump(override))
+    (tmp_path / "epfv2-r18.synth.yaml").write_text(yaml.safe_dump(override))
     monkeypatch.setenv(R.RECORDS_ENV, str(tmp_path))
-    assert "my-weights" in R.list_weights() and R.get_record("epfv2-r18").summary == "overridden"
+    assert "epfv2-r18.mine" in R.list_weights() and R.get_record("epfv2-r18.synth").summary == "overridden"
+    assert "epfv2-r18.synth" in R.list_planned()  # sorted by status: a planned file stays planned
     (tmp_path / "wrong-name.yaml").write_text(yaml.safe_dump(extra))
     with pytest.raises(RepoFormatError, match="file is named"):
         R.load_records()
 
 
 def test_unknown_name_suggests_close_ones():
-    with pytest.raises(UnknownModelError, match="Did you mean 'epfv2-r18'"):
+    with pytest.raises(UnknownModelError, match="Did you mean 'epfv2-r18"):
         R.get_record("epfv2-r81")
+
+
+def test_a_facts_file_in_the_wrong_folder_is_refused(tmp_path, monkeypatch):
+    import shutil
+
+    cards = tmp_path / "model_cards"
+    shutil.copytree(R.MODEL_CARDS_DIR, cards)
+    shutil.move(cards / "planned" / "epfv2-r18.synth.yaml", cards / "epfv2-r18.synth.yaml")
+    monkeypatch.setattr(R, "MODEL_CARDS_DIR", cards)
+    monkeypatch.setattr(R, "PLANNED_DIR", cards / "planned")
+    with pytest.raises(RepoFormatError, match="status 'not yet trained' belongs in .*planned"):
+        R.load_records()

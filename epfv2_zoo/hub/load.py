@@ -2,12 +2,13 @@
 
 ``load(name_or_path, revision=None)`` accepts
 
-* a weight name from the records (``epfv2_zoo.hub.list_weights()``, e.g. ``"epfv2-small-synth"``). A ``bundled``
-  record's folder ships inside the package: it is installed into the Hugging Face cache at its pinned commit and read
-  from there like a download (offline, no training). A ``published`` record: its Hub repo at its pinned revision.
-  Either way each file's sha256 is checked against the record. A record that is not (yet) published has no
-  pinned revision: ``load`` then reads the repo's ``main`` from the local Hugging Face cache only (where
-  ``epfv2 demo`` / ``epfv2 publish --install`` put locally trained weights) and says so when it is not there;
+* a weight name ``arch.tag`` (``epfv2_zoo.list_models(pretrained=True)``, e.g. ``"epfv2-small.synth"``), or a bare
+  architecture name meaning its default tag (``"epfv2-small"``; :func:`epfv2_zoo.hub.records.get_record`). A
+  ``bundled`` record's folder ships inside the package and is read from there (offline, no training; nothing is
+  written to the Hugging Face cache). A ``published`` record: its Hub repo at its pinned revision, through the cache.
+  Either way each file's sha256 is checked against the record. A planned weight or a local-only record has no pinned
+  revision: ``load`` then reads the repo's ``main`` from the local Hugging Face cache only (where ``epfv2 demo
+  --train`` / ``epfv2 publish --install`` put locally trained weights) and says so when it is not there;
 * ``"hf-hub:org/repo"`` or ``"hf-hub:org/repo@revision"`` (a branch, tag or commit; default ``main``);
 * a local folder in the repo layout (``config.json``, ``model.safetensors``, ``rig.json``; see
   :mod:`epfv2_zoo.hub.repo_config`).
@@ -52,7 +53,7 @@ from epfv2_zoo.hub.errors import (
     UnknownModelError,
 )
 from epfv2_zoo.hub.local_repo import cached_revisions, file_sha256
-from epfv2_zoo.hub.records import REPO_FILES, WeightRecord, get_record, list_weights, load_records
+from epfv2_zoo.hub.records import REPO_FILES, WeightRecord, get_record, is_weight_name, list_weights
 from epfv2_zoo.hub.repo_config import RepoConfig, inference_config
 from epfv2_zoo.hub.weights import load_state_checked, read_weights
 
@@ -64,7 +65,7 @@ class HubInfo:
     """Provenance of a loaded model.
 
     Attributes:
-        source: ``"folder"``, ``"bundled"`` (shipped in the package, read through the cache), ``"hub"`` (pinned
+        source: ``"folder"``, ``"bundled"`` (shipped in the package, read from there), ``"hub"`` (pinned
             record or ``hf-hub:`` id, possibly served from the cache) or ``"cache"`` (an unpublished record's local
             install, read with ``local_files_only``).
         name: the weight name (``config.json``'s ``name``).
@@ -107,7 +108,7 @@ def load(name_or_path: str | os.PathLike, revision: str | None = None, *, cache_
     """
     target = os.fspath(name_or_path)
     path_like = isinstance(name_or_path, os.PathLike) or "/" in target or os.sep in target or target.startswith(".")
-    if Path(target).is_dir() and not path_like and target in load_records():
+    if Path(target).is_dir() and not path_like and is_weight_name(target):
         # a registered name always means the registered weights; a folder of the same name is reached as a path
         warnings.warn(f"{target!r} is a weight name and a folder here: loading the registered weights (write "
                       f"'./{target}' for the folder)", stacklevel=2)
@@ -130,14 +131,17 @@ def load(name_or_path: str | os.PathLike, revision: str | None = None, *, cache_
         files, commit = _fetch(repo_id, rev, cache_dir, local_only=False)
         info = dict(source="hub", repo_id=repo_id, revision=rev, commit=commit, record=None)
         return _build(files, info, map_location, strict)
-    if target not in load_records() and ("/" in target or os.sep in target):
+    if not is_weight_name(target) and ("/" in target or os.sep in target):
         raise UnknownModelError(f"{target!r} is neither an existing folder nor a weight name; for a Hub repo write "
                                 f"'hf-hub:{target}' (optionally '@<revision>')")
     record = get_record(target)
     if record.status == "bundled" and revision in (None, record.revision):
-        files, commit = _bundled_files(record, cache_dir)
+        from epfv2_zoo.hub.bundled import bundled_folder
+
+        folder = bundled_folder(record.name)
+        files = {f: folder / f for f in REPO_FILES}
         _verify(files, record)
-        info = dict(source="bundled", repo_id=record.repo_id, revision=record.revision, commit=commit,
+        info = dict(source="bundled", repo_id=record.repo_id, revision=record.revision, commit=record.revision,
                     record=record, verified=True)
         return _build(files, info, map_location, strict)
     if record.status in ("bundled", "published"):
@@ -158,33 +162,19 @@ def load(name_or_path: str | os.PathLike, revision: str | None = None, *, cache_
     return _build(files, info, map_location, strict)
 
 
-def _bundled_files(record: WeightRecord, cache_dir: Any) -> tuple[dict[str, Path], str]:
-    """A bundled record's files through the HF cache (installed there from the package on first use)."""
-    from epfv2_zoo.hub.bundled import bundled_folder, install_bundled
-
-    try:
-        install_bundled(record, cache_dir)
-    except OSError as e:  # a read-only cache: the packaged folder itself, with the same hash checks
-        folder = bundled_folder(record.name)
-        warnings.warn(f"the Hugging Face cache is not writable ({e}); reading the bundled folder {folder} directly",
-                      stacklevel=3)
-        return {f: folder / f for f in REPO_FILES}, record.revision or ""
-    return _fetch(record.repo_id, record.revision, cache_dir, local_only=True)
-
-
 def _not_available_message(record: WeightRecord, rev: str, cache_dir: Any) -> str:
     from epfv2_zoo.hub.local_repo import repo_cache_folder
 
     where = repo_cache_folder(record.repo_id, cache_dir)
     if record.status == "not yet trained":
-        head = (f"{record.name!r} is not yet trained: no weights for it exist anywhere (nothing is published on the "
-                f"Hub at {record.repo_id!r})")
+        head = (f"{record.name!r} is not yet trained: no weights for it exist anywhere (it is a planned weight; "
+                f"nothing is published on the Hub at {record.repo_id!r})")
     else:
         head = f"{record.name!r} is a local-only model (never pushed to the Hub)"
     return (f"{head}, and no local install of {record.repo_id}@{rev} is in the cache ({where}). Train it with its "
             "recipe (`epfv2 fit --config ...`) and publish it locally with `epfv2 publish CHECKPOINT --name "
             f"{record.name} --repo-id {record.repo_id} --install`, or run `epfv2 demo --train`. Available now: the "
-            f"bundled weights {list_weights(loadable=True)} (`epfv2_zoo.load(NAME)`), and "
+            f"weights {list_weights(loadable=True)} (`epfv2_zoo.load(NAME)`), and "
             f"`epfv2_zoo.create_model({record.architecture!r})` (random weights).")
 
 

@@ -31,8 +31,9 @@ from epfv2_zoo.hub.records import (
     DINOV3_LICENSE_LINK,
     DINOV3_LICENSE_NAME,
     REPO_FILES,
-    WeightRecord,
-    load_records,
+    get_record,
+    is_weight_name,
+    load_facts,
 )
 from epfv2_zoo.hub.repo_config import LicenseInfo, MetricsInfo, RepoConfig, TrainingInfo, architecture_of
 from epfv2_zoo.hub.weights import load_state_checked, read_weights, save_weights
@@ -142,13 +143,14 @@ def as_metrics_info(metrics: MetricsInfo | dict[str, float] | None, dataset: str
     return MetricsInfo(values=dict(metrics or {}), dataset=dataset, command=command)
 
 
-def _license_for(cfg: Any, teacher: str | None, records: dict[str, WeightRecord]) -> LicenseInfo:
-    """Apache-2.0, unless the backbone or the teacher derives from DINOv3 (then DINOv3's terms)."""
+def _license_for(cfg: Any, teacher: str | None) -> LicenseInfo:
+    """Apache-2.0, unless the backbone or the teacher (any name :func:`get_record` resolves, planned weights
+    included) derives from DINOv3 (then DINOv3's terms)."""
     from epfv2_zoo.models.backbones import get_backbone_spec
 
     dino = get_backbone_spec(cfg.backbone.name).license == DINOV3_LICENSE_NAME
-    if teacher is not None and teacher in records:
-        dino = dino or records[teacher].license_name == DINOV3_LICENSE_NAME
+    if teacher is not None and is_weight_name(teacher):
+        dino = dino or get_record(teacher).license_name == DINOV3_LICENSE_NAME
     if dino:
         return LicenseInfo(id="other", name=DINOV3_LICENSE_NAME, link=DINOV3_LICENSE_LINK)
     return LicenseInfo()
@@ -165,8 +167,8 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str,
         model: the trained ``EPFv2`` (its ``cfg`` becomes ``config.json``'s ``model``).
         rig: the default :class:`~epfv2_zoo.geometry.rig.Rig` it was trained with (``rig.json``).
         out_dir: the folder to write (created; existing repo files are overwritten).
-        name: the weight name; when a record of that name exists, its facts fill the card and the defaults
-            below, and its architecture must match the model's.
+        name: the weight name ``arch.tag``; when a record or planned weight of that name exists, its facts fill the
+            card and the defaults below, and its architecture must match the model's.
         metrics: measured metrics: a :class:`MetricsInfo` (values, baselines, units, split, dataset, command; what
             ``epfv2 evaluate --out`` writes), or ``{name: value}`` with ``metrics_dataset`` and ``metrics_command``.
         training_data, teacher: provenance (defaults: the record's; without a record ``training_data`` is required).
@@ -177,8 +179,7 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str,
             the card.
     """
     cfg = model.cfg
-    records = load_records()
-    record = records.get(name)
+    record = load_facts().get(name)
     architecture = architecture_of(cfg)
     if record is not None and record.architecture != architecture:
         raise RepoFormatError(f"the record {name!r} is architecture {record.architecture!r}, but the model's config "
@@ -194,7 +195,7 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str,
         name=name, architecture=architecture, model=cfg,
         training=TrainingInfo(data=data, rig=rig.name, recipe=recipe, teacher=teacher),
         metrics=as_metrics_info(metrics, metrics_dataset, metrics_command),
-        license=_license_for(cfg, teacher, records))
+        license=_license_for(cfg, teacher))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     repo.save(out / "config.json")

@@ -1,13 +1,22 @@
-"""Weight records: one typed :class:`WeightRecord` per published weight name (timm's pretrained-tag idea).
+"""Weight records: one typed :class:`WeightRecord` per weight, named as timm names them: ``arch.tag``.
 
-The records are data: every ``model_cards/<name>.yaml`` facts file (package data) *is* a record, and the same file gives the
-model card its text (:mod:`epfv2_zoo.hub.card`), so the registry and the cards cannot disagree. A facts file is
-read strictly (unknown or missing keys raise :class:`~epfv2_zoo.hub.errors.RepoFormatError`). Schema::
+A weight name is a registered architecture and a tag saying what it was trained on (``epfv2-small.synth``:
+``epfv2-small`` trained on the synthetic rig); a bare architecture name means its default tag
+(:func:`epfv2_zoo.models.registry.default_weights`). :func:`get_record` resolves every form, and the names of the
+first release (:data:`DEPRECATED_NAMES`) with a one-line warning.
 
-    name: epfv2-r18                 # the weight name users pass to epfv2_zoo.load
-    architecture: epfv2-r18         # registered architecture (epfv2_zoo.list_models())
-    status: not yet trained         # bundled | published | local-only | not yet trained
-    repo_id: epfv2-zoo/epfv2-r18    # Hugging Face Hub repo
+The records are data: every ``model_cards/<arch>.<tag>.yaml`` facts file (package data) *is* a record of weights that
+exist, and the same file gives the model card its text (:mod:`epfv2_zoo.hub.card`), so the registry and the cards
+cannot disagree. Weights that are planned but not trained have their facts file in ``model_cards/planned/`` (status
+``not yet trained``): listed apart (:func:`list_planned`, the zoo table's planned section), never as a record; to
+ship one, move its file up to ``model_cards/`` and fill in its status, revision and sha256 (``epfv2 publish`` prints
+the lines). A facts file is read strictly (unknown or missing keys raise
+:class:`~epfv2_zoo.hub.errors.RepoFormatError`). Schema::
+
+    name: epfv2-r18.synth           # arch.tag: the weight name users pass to epfv2_zoo.load / create_model
+    architecture: epfv2-r18         # registered architecture (epfv2_zoo.list_models()); the name's part before the dot
+    status: not yet trained         # bundled | published | local-only (model_cards/) | not yet trained (planned/)
+    repo_id: epfv2-zoo/epfv2-r18.synth  # Hugging Face Hub repo
     revision: null                  # pinned commit sha (40 hex); null = never pushed
     files:                          # sha256 of each repo file at `revision`; null = unknown (never pushed)
       config.json: null
@@ -28,12 +37,13 @@ read strictly (unknown or missing keys raise :class:`~epfv2_zoo.hub.errors.RepoF
     metrics_command: null           # the command that measured them
     reproduce: []                   # optional: the commands that train, publish and measure these weights
 
-Statuses: ``bundled`` (the repo folder ships inside the package, ``epfv2_zoo/weights/<name>/``; ``revision`` is the
-commit :func:`epfv2_zoo.hub.local_repo.install_to_cache` gives that folder, and :func:`epfv2_zoo.load` reads it
-through the Hugging Face cache with the same hash checks as a download), ``published`` (on the Hub at a pinned
+Statuses: ``bundled`` (the repo folder ships inside the package, ``epfv2_zoo/weights/<name>/``, and
+:func:`epfv2_zoo.load` reads it from there with the sha256 of every file checked; ``revision`` identifies the folder's
+content, the commit :func:`epfv2_zoo.hub.local_repo.folder_commit` gives it, and is written nowhere), ``published`` (on the Hub at a pinned
 revision with sha256 of every file), ``local-only`` (a model
 installed into this machine's Hugging Face cache, e.g. by ``epfv2 demo``; no pinned revision), ``not yet trained``
-(no weights exist anywhere; :func:`epfv2_zoo.load` still finds a local install of the repo id in the cache).
+(a planned weight: none exist anywhere; :func:`epfv2_zoo.load` still finds a local install of the repo id in the
+cache, where ``epfv2 demo --train`` puts one).
 
 The input contract (views, channels, image size, normalisation) is *derived* from the architecture's registered
 config and backbone record, not copied into the facts file; a card's ``base_model`` comes from the trained weights'
@@ -47,13 +57,14 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
 
-from epfv2_zoo.hub.errors import RepoFormatError, UnknownModelError
+from epfv2_zoo.hub.errors import NotYetTrainedError, RepoFormatError, UnknownModelError
 from epfv2_zoo.resources import data_folder
 
 Status = Literal["bundled", "published", "local-only", "not yet trained"]
@@ -64,6 +75,12 @@ PINNED_STATUSES: tuple[str, ...] = ("bundled", "published")
 REPO_FILES: tuple[str, ...] = ("config.json", "model.safetensors", "rig.json")
 #: The folder of facts files and the card template (package data).
 MODEL_CARDS_DIR = data_folder("model_cards")
+#: Facts files of planned weights (status ``not yet trained``).
+PLANNED_DIR = MODEL_CARDS_DIR / "planned"
+PLANNED_STATUS = "not yet trained"
+#: The weight names of the first release (before ``arch.tag``): accepted with a warning until 0.2, then removed.
+DEPRECATED_NAMES: dict[str, str] = {"epfv2-small-synth": "epfv2-small.synth", "epfv2-r18-als": "epfv2-r18.als",
+                                    "epfv2-mnv4s-als": "epfv2-mnv4s.als"}
 RECORDS_ENV = "EPFV2_ZOO_RECORDS"
 #: The Hub organisation the zoo publishes under.
 HUB_ORG = "epfv2-zoo"
@@ -71,6 +88,7 @@ DINOV3_LICENSE_NAME = "dinov3-license"
 DINOV3_LICENSE_LINK = "https://ai.meta.com/resources/models-and-libraries/dinov3-license/"
 
 _SHA1 = re.compile(r"^[0-9a-f]{40}$")
+_TAG = re.compile(r"^[a-z0-9_]+$")
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
 
 
@@ -124,6 +142,10 @@ class WeightRecord:
 
     def __post_init__(self) -> None:
         where = self.source or self.name
+        arch, dot, tag = self.name.rpartition(".")
+        if not dot or arch != self.architecture or not _TAG.match(tag):
+            raise RepoFormatError(f"{where}: a weight is named '<architecture>.<tag>' (tag: lower-case letters, digits, "
+                                  f"_), e.g. {self.architecture + '.synth'!r}; got {self.name!r}")
         if self.status not in STATUSES:
             raise RepoFormatError(f"{where}: status {self.status!r} is not one of {list(STATUSES)}")
         if self.revision is not None and not _SHA1.match(self.revision):
@@ -233,19 +255,37 @@ def _facts_files(location: Path) -> list[Path]:
     raise RepoFormatError(f"{RECORDS_ENV}: {location} is neither a facts file nor a folder")
 
 
-def load_records() -> dict[str, WeightRecord]:
-    """All records: the built-in facts files, then those named by ``EPFV2_ZOO_RECORDS`` (overriding by name)."""
+def _all_facts() -> tuple[dict[str, WeightRecord], dict[str, WeightRecord]]:
+    """``(records, planned)``: the built-in facts files, then those named by ``EPFV2_ZOO_RECORDS`` (overriding by
+    name), split by status (planned = ``not yet trained``)."""
     if not MODEL_CARDS_DIR.is_dir():
         raise RepoFormatError(f"the package data folder {MODEL_CARDS_DIR} is missing: this epfv2_zoo install is broken; "
                               "reinstall it with `pip install --force-reinstall epfv2_zoo`")
-    locations = [MODEL_CARDS_DIR]
-    locations += [Path(p) for p in os.environ.get(RECORDS_ENV, "").split(os.pathsep) if p]
-    records: dict[str, WeightRecord] = {}
-    for loc in locations:
+    found: dict[str, WeightRecord] = {}
+    for folder, planned in ((MODEL_CARDS_DIR, False), (PLANNED_DIR, True)):
+        for path in _facts_files(folder):
+            rec = read_facts_file(path)
+            if (rec.status == PLANNED_STATUS) != planned:
+                raise RepoFormatError(f"{path}: status {rec.status!r} belongs in "
+                                      f"{PLANNED_DIR if rec.status == PLANNED_STATUS else MODEL_CARDS_DIR}")
+            found[rec.name] = rec
+    for loc in (Path(p) for p in os.environ.get(RECORDS_ENV, "").split(os.pathsep) if p):
         for path in _facts_files(loc):
             rec = read_facts_file(path)
-            records[rec.name] = rec
-    return records
+            found[rec.name] = rec
+    records = {n: r for n, r in found.items() if r.status != PLANNED_STATUS}
+    return records, {n: r for n, r in found.items() if r.status == PLANNED_STATUS}
+
+
+def load_records() -> dict[str, WeightRecord]:
+    """The records: weights that exist (bundled, published or installed locally), by name."""
+    return _all_facts()[0]
+
+
+def load_facts() -> dict[str, WeightRecord]:
+    """Every facts file by name: the records and the planned weights (what ``epfv2 publish`` fills a card from)."""
+    records, planned = _all_facts()
+    return {**records, **planned}
 
 
 def list_weights(loadable: bool = False) -> list[str]:
@@ -254,11 +294,51 @@ def list_weights(loadable: bool = False) -> list[str]:
     return sorted(n for n, r in load_records().items() if not loadable or r.status in PINNED_STATUSES)
 
 
-def get_record(name: str) -> WeightRecord:
-    """The record named ``name``; :class:`UnknownModelError` with the closest names otherwise."""
-    from epfv2_zoo.models.registry import unknown_name_error
+def list_planned() -> list[str]:
+    """Names of the planned weights (``model_cards/planned/``): recipes and card texts exist, weights do not."""
+    return sorted(_all_facts()[1])
 
-    records = load_records()
-    if name not in records:
-        raise UnknownModelError(str(unknown_name_error(name, sorted(records), what="weight name")))
-    return records[name]
+
+def is_weight_name(name: str) -> bool:
+    """Whether :func:`get_record` resolves ``name`` (a record, a planned weight, an architecture, a deprecated name)."""
+    from epfv2_zoo.models.registry import list_models
+
+    records, planned = _all_facts()
+    return name in records or name in planned or name in list_models() or name in DEPRECATED_NAMES
+
+
+def get_record(name: str) -> WeightRecord:
+    """The weight ``name`` means (module docstring): a record, or a planned weight (status ``not yet trained``).
+
+    Raises:
+        UnknownModelError: no such weight or architecture (with the closest names).
+        NotYetTrainedError: a registered architecture with neither weights nor a plan for its default tag.
+    """
+    from epfv2_zoo.models.registry import default_weights, list_models, unknown_name_error
+
+    if name in DEPRECATED_NAMES:
+        warnings.warn(f"the weight name {name!r} is deprecated, use {DEPRECATED_NAMES[name]!r} (removed in 0.2)",
+                      FutureWarning, stacklevel=3)
+        name = DEPRECATED_NAMES[name]
+    records, planned = _all_facts()
+    if name in list_models():
+        arch, name = name, default_weights(name)
+        if name not in records and name not in planned:
+            others = sorted(n for n in records if records[n].architecture == arch)
+            raise NotYetTrainedError(
+                f"architecture {arch!r} has no weights: {name!r} (its default) is neither trained nor planned"
+                + (f"; its other weights: {others}" if others else "") + f". For random weights: "
+                f"epfv2_zoo.create_model({arch!r}); weights that exist: {list_weights(loadable=True)}")
+    if name in records:
+        return records[name]
+    if name in planned:
+        return planned[name]
+    known = sorted({*records, *planned, *list_models()})
+    raise UnknownModelError(str(unknown_name_error(name, known, what="model or weight name")))
+
+
+def architecture_of_name(name: str) -> str:
+    """The registered architecture a model or weight name builds (``epfv2-small.synth`` -> ``epfv2-small``)."""
+    from epfv2_zoo.models.registry import list_models
+
+    return name if name in list_models() else get_record(name).architecture

@@ -1,14 +1,15 @@
 """The model-zoo table (README, ``epfv2 info --zoo``), generated from the weight records and the registry.
 
-One row per weight record (EPFv2 and the Table 1 baselines, EPFv1 and the EgoBody3M LSTM): the architecture, its
-backbone, input (views x H x W), parameter count (counted on the
-``meta`` device: nothing is allocated, so DINOv3-L costs nothing), what it was trained on, its status, the measured
-test metrics of the record, and where its model card is. The README's copy is checked against this in the tests.
+One row per weight record, i.e. per weight that exists (EPFv2 and the Table 1 baselines, EPFv1 and the EgoBody3M
+LSTM): the architecture, its backbone, input (views x H x W), parameter count (counted on the ``meta`` device: nothing
+is allocated, so DINOv3-L costs nothing), what it was trained on, its status, the measured test metrics of the record,
+and where its model card is. The planned weights (``model_cards/planned/``) follow in a section of their own, one
+line each, not as rows of dashes. The README's copy is checked against this in the tests.
 """
 
 from __future__ import annotations
 
-from epfv2_zoo.hub.records import WeightRecord, load_records
+from epfv2_zoo.hub.records import PLANNED_STATUS, WeightRecord, get_record, list_planned, load_records
 
 
 def _parameters(architecture: str) -> str:
@@ -23,8 +24,6 @@ def _parameters(architecture: str) -> str:
 
 
 def _trained_on(record: WeightRecord) -> str:
-    if record.status == "not yet trained":
-        return "not trained yet"
     if record.datasets:
         return ", ".join(record.datasets)
     return "synthetic rig (not real data)" if "not real data" in record.training_data else "see card"
@@ -43,7 +42,7 @@ def _metric(record: WeightRecord, key: str) -> str:
 
 
 def zoo_table() -> str:
-    """The markdown table (module docstring), records sorted loadable first, then by name."""
+    """The markdown table and the planned section (module docstring), records sorted loadable first, then by name."""
     from epfv2_zoo.models.registry import get_config
 
     records = sorted(load_records().values(), key=lambda r: (r.status not in ("bundled", "published"), r.name))
@@ -56,4 +55,18 @@ def zoo_table() -> str:
         lines.append(f"| `{r.name}` | `{r.architecture}` | `{cfg.backbone.name}` | {cfg.num_views} x {h} x {w} | "
                      f"{_parameters(r.architecture)} | {_trained_on(r)} | {r.status} | {_metric(r, 'mpjpe')} | "
                      f"{_metric(r, 'mpjve')} | {_card(r)} |")
+    return "\n".join(lines) + "\n\n" + planned_section()
+
+
+def planned_section() -> str:
+    """The planned weights, one line each: name, architecture, backbone, input; the section says no weights exist."""
+    from epfv2_zoo.models.registry import get_config
+
+    lines = [f"**Planned** ({PLANNED_STATUS}: the recipe and card text exist, the weights do not; "
+             "`epfv2_zoo.load(NAME)` says so):", ""]
+    for name in list_planned():
+        r = get_record(name)
+        cfg = get_config(r.architecture)
+        h, w = cfg.image_size
+        lines.append(f"- `{name}`: `{r.architecture}` (`{cfg.backbone.name}`, {cfg.num_views} x {h} x {w})")
     return "\n".join(lines)

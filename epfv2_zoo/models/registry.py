@@ -1,7 +1,9 @@
 """The architecture registry: a plain dict of names -> config builders (segment-anything / timm style).
 
 ``list_models()`` lists them; ``get_config(name, **overrides)`` returns the typed config; ``create_model`` builds the
-network with random (or backbone-pretrained) weights. Weights for a name come from :func:`epfv2_zoo.load`.
+network with random (or backbone-pretrained) weights. Weights for a name come from :func:`epfv2_zoo.load`; they are
+named ``arch.tag`` as in timm, and each preset declares the tag its bare name means (``register_model(name,
+default_tag=...)``: ``epfv2-r18`` means ``epfv2-r18.synth``; :func:`default_weights`).
 
 Every preset declares its default rig (``register_model(name, rig=...)``): a named rig of
 :mod:`epfv2_zoo.geometry.named_rigs` at the preset's input size and channel count. ``create_model`` attaches it as
@@ -27,6 +29,8 @@ from epfv2_zoo.models.config import (DecoderConfig, EPFv1Config, EPFv2Config, He
 _REGISTRY: dict[str, Callable[[], EPFv2Config]] = {}
 #: Preset name -> ``Rig.name`` of its default rig (:func:`epfv2_zoo.geometry.named_rigs.rig_by_name`).
 _DEFAULT_RIGS: dict[str, str] = {}
+#: Preset name -> the tag of the weights its bare name means (``epfv2-small`` -> ``epfv2-small.synth``).
+_DEFAULT_TAGS: dict[str, str] = {}
 #: Which cameras a model with fewer views than its rig keeps, best first (the side cameras see most of the body).
 VIEW_PREFERENCE: dict[str, tuple[str, ...]] = {
     "synthetic_egobody3m": ("cam0", "cam3", "cam1", "cam2"),
@@ -35,13 +39,15 @@ VIEW_PREFERENCE: dict[str, tuple[str, ...]] = {
 EGOBODY3M_LIKE_RIG = "synthetic_egobody3m"
 
 
-def register_model(name: str, rig: str = EGOBODY3M_LIKE_RIG) -> Callable[[Callable[[], EPFv2Config]],
-                                                                          Callable[[], EPFv2Config]]:
+def register_model(name: str, rig: str = EGOBODY3M_LIKE_RIG, default_tag: str = "synth"
+                   ) -> Callable[[Callable[[], EPFv2Config]], Callable[[], EPFv2Config]]:
+    """Register a preset with its default rig and default weight tag (``synth``: trained on the synthetic rig)."""
     def deco(fn: Callable[[], EPFv2Config]) -> Callable[[], EPFv2Config]:
         if name in _REGISTRY:
             raise ValueError(f"model {name!r} registered twice")
         _REGISTRY[name] = fn
         _DEFAULT_RIGS[name] = rig
+        _DEFAULT_TAGS[name] = default_tag
         return fn
 
     return deco
@@ -52,6 +58,13 @@ def default_rig_name(name: str) -> str:
     if name not in _REGISTRY:
         raise unknown_name_error(name, list_models())
     return _DEFAULT_RIGS[name]
+
+
+def default_weights(name: str) -> str:
+    """The weight name ``arch.tag`` a bare architecture name means (whether or not those weights exist)."""
+    if name not in _REGISTRY:
+        raise unknown_name_error(name, list_models())
+    return f"{name}.{_DEFAULT_TAGS[name]}"
 
 
 def preset_rig(cfg: EPFv2Config, rig_name: str):
@@ -178,7 +191,7 @@ def _dinov3_l() -> EPFv2Config:
     return _egobody3m("epfv2-dinov3-l", "vit_large_patch16_dinov3")
 
 
-@register_model("epfv2-r18-sf", rig=EGOBODY3M_LIKE_RIG)
+@register_model("epfv2-r18-sf", rig=EGOBODY3M_LIKE_RIG, default_tag="ego4view")
 def _r18_sf() -> EPFv2Config:
     """Ego4View-Syn single-frame variant (supplementary): 16 joints, 4 RGB views, image query, 1 + 2 layers.
 
@@ -218,7 +231,7 @@ def _tiny() -> EPFv2Config:
 def _small() -> EPFv2Config:
     """The zoo's CPU-sized working model: epfv2-tiny's decoder and heads (C = 32, 1 + 1 layers) on timm's test_resnet,
     fed the 4 views of the EgoBody3M-like synthetic rig at 64x96, 8-frame window. The bundled weights
-    (``epfv2_zoo.load("epfv2-small-synth")``) are this architecture, trained in two stages (heatmap pre-training of the
+    (``epfv2_zoo.load("epfv2-small.synth")``) are this architecture, trained in two stages (heatmap pre-training of the
     backbone, then the decoder with the backbone frozen: recipes ``synthetic_heatmap`` and ``synthetic_small``)."""
     return dataclasses.replace(_tiny(), name="epfv2-small", num_views=4, image_size=(64, 96), max_frames=512,
                                backbone=dataclasses.replace(_tiny().backbone, image_size=(64, 96)),

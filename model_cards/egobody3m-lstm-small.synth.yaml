@@ -1,20 +1,20 @@
-# Facts of the weight 'egobody3m-lstm-small': its registry record (epfv2_zoo/hub/records.py reads it) and its model card's
+# Facts of the weight 'egobody3m-lstm-small.synth': its registry record (epfv2_zoo/hub/records.py reads it) and its model card's
 # text (model_cards/template.md). Schema: the docstring of epfv2_zoo/hub/records.py.
-name: egobody3m-lstm-small
+name: egobody3m-lstm-small.synth
 architecture: egobody3m-lstm-small
-# The repo folder ships inside the package (epfv2_zoo/weights/egobody3m-lstm-small/): `epfv2_zoo.load` reads it
+# The repo folder ships inside the package (epfv2_zoo/weights/egobody3m-lstm-small.synth/): `epfv2_zoo.load` reads it
 # offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
-repo_id: epfv2-zoo/egobody3m-lstm-small
-revision: 8b2e9d3ee38d4b9f1160c68079c032a56c626697
+repo_id: epfv2-zoo/egobody3m-lstm-small.synth
+revision: 3b98e38891e923f19d61f858d6e4d871b2fece83
 files:
-  config.json: ed103fd04421b7f91ea3a39a8738750952199427c629ca4871f1a38fb5ed8ef5
+  config.json: 7d36fe2d5269db56aed70bd46dfaca93fbb626c3b514f5a3b862edb73358e247
   model.safetensors: 3c93aa5af4cb2bd4c63e9aa28867515b9290f9d0dcc6b60d2e7b9eb82f62c1ca
   rig.json: 346345a664d97a86cb5d8bb2d903fdc2a319e982df7b880d2b4949e10e519e26
 rig: synthetic_egobody3m
 training_data: 'The built-in synthetic egocentric rig (epfv2_zoo.data.synthetic: procedurally animated capsule bodies
   rendered through the simulated EgoBody3M-like 4-camera monochrome Double Sphere headset, 64x96 px per view) - not
-  real data. Two stages, as epfv2-small-synth: the test_resnet image encoder was first trained from random
+  real data. Two stages, as epfv2-small.synth: the test_resnet image encoder was first trained from random
   initialisation on 2D joint heatmaps of the synthetic views (recipe synthetic_heatmap, 2000 steps), then frozen
   while the LSTM model (per-view latents and the headset-pose token into a 2-layer LSTM, keypoint output)
   trained on 96 synthetic sequences (recipe synthetic_lstm_small, 1500 steps, 1 CPU core).'
@@ -24,7 +24,7 @@ license: apache-2.0
 license_name: null
 license_link: null
 summary: 'EgoBody3M''s LSTM model at epfv2-small''s size (test_resnet, 4 views at 64x96): the Table 1 baseline that
-  trains on 2 CPU cores beside epfv2-small-synth, under the same encoder, objective and data.'
+  trains on 2 CPU cores beside epfv2-small.synth, under the same encoder, objective and data.'
 intended_use: 'Comparing egocentric 3D body tracking architectures (the EPFv2 paper''s Table 1) on the same
   data, rig, objective and metrics as EPFv2.'
 limitations: 'A baseline for comparison, not a model to deploy. Trained on the synthetic rig only, it has never seen a
@@ -40,10 +40,10 @@ metrics:                         # measured by metrics_command; equal to config.
   mpjpe_legs: 9.800816765794549
   mpjpe_feet: 21.355049704022854
 metrics_dataset: "the synthetic rig's test split (8 held-out subjects and motions, streamed frame by frame, 8 sequences of 32 frames at 64x96, data seed 0, recipe synthetic_lstm_small), headset frame"
-metrics_command: "epfv2 evaluate egobody3m-lstm-small"
+metrics_command: "epfv2 evaluate egobody3m-lstm-small.synth"
 reproduce:
   - epfv2 fit --config synthetic_heatmap     # stage 1: heatmap pre-training of the encoder
   - epfv2 fit --config synthetic_lstm_small  # stage 2: the LSTM model on the frozen encoder
   - epfv2 evaluate runs/synthetic_lstm_small/checkpoints/last.ckpt --out runs/synthetic_lstm_small/metrics.json
-  - epfv2 publish runs/synthetic_lstm_small/checkpoints/last.ckpt --name egobody3m-lstm-small --repo-id epfv2-zoo/egobody3m-lstm-small --metrics-file runs/synthetic_lstm_small/metrics.json --out epfv2_zoo/weights/egobody3m-lstm-small --bundle
-  - epfv2 evaluate egobody3m-lstm-small          # the bundled weights, the same numbers
+  - epfv2 publish runs/synthetic_lstm_small/checkpoints/last.ckpt --name egobody3m-lstm-small.synth --repo-id epfv2-zoo/egobody3m-lstm-small.synth --metrics-file runs/synthetic_lstm_small/metrics.json --out epfv2_zoo/weights/egobody3m-lstm-small.synth --bundle
+  - epfv2 evaluate egobody3m-lstm-small.synth          # the bundled weights, the same numbers

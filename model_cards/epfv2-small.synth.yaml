@@ -1,14 +1,14 @@
-# Facts of the weight 'epfv2-small-synth': its registry record (epfv2_zoo/hub/records.py reads it) and its model
+# Facts of the weight 'epfv2-small.synth': its registry record (epfv2_zoo/hub/records.py reads it) and its model
 # card's text (model_cards/template.md). Schema: the docstring of epfv2_zoo/hub/records.py.
-name: epfv2-small-synth
+name: epfv2-small.synth
 architecture: epfv2-small
-# The repo folder ships inside the package (epfv2_zoo/weights/epfv2-small-synth/): `epfv2_zoo.load` reads it
+# The repo folder ships inside the package (epfv2_zoo/weights/epfv2-small.synth/): `epfv2_zoo.load` reads it
 # offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
-repo_id: epfv2-zoo/epfv2-small-synth
-revision: cda6aa88cee3a885c71e87a288712338f9f98640
+repo_id: epfv2-zoo/epfv2-small.synth
+revision: 74972f35ca378f01498c8777f915113ce161d1cf
 files:
-  config.json: 409d9017019880bb37eda21ef173b4fa73e9eb57ba89af249674dcd133ae7714
+  config.json: a5fd512e3bfa541033ed18f4b9d980c710a9422effa803628555468a792d5e76
   model.safetensors: a4e9a3d19e3f4136bca9886b3d165abcc59dbe2b439489be1f45dd6b793dcded
   rig.json: 346345a664d97a86cb5d8bb2d903fdc2a319e982df7b880d2b4949e10e519e26
 rig: synthetic_egobody3m
@@ -44,10 +44,10 @@ metrics:                         # measured by metrics_command; equal to config.
   coverage_1sigma: 0.267578125
   coverage_2sigma: 0.5637019230769231
 metrics_dataset: "the synthetic rig's test split (8 held-out subjects and motions, streamed frame by frame, 8 sequences of 32 frames at 64x96, data seed 0, recipe synthetic_small), headset frame"
-metrics_command: "epfv2 evaluate epfv2-small-synth"
+metrics_command: "epfv2 evaluate epfv2-small.synth"
 reproduce:
   - epfv2 fit --config synthetic_heatmap      # stage 1: heatmap pre-training of the encoder
   - epfv2 fit --config synthetic_small        # stage 2: the decoder and heads, encoder frozen
   - epfv2 evaluate runs/synthetic_small/checkpoints/last.ckpt --out runs/synthetic_small/metrics.json
-  - epfv2 publish runs/synthetic_small/checkpoints/last.ckpt --name epfv2-small-synth --repo-id epfv2-zoo/epfv2-small-synth --metrics-file runs/synthetic_small/metrics.json --out epfv2_zoo/weights/epfv2-small-synth --bundle
-  - epfv2 evaluate epfv2-small-synth          # the bundled weights, the same numbers
+  - epfv2 publish runs/synthetic_small/checkpoints/last.ckpt --name epfv2-small.synth --repo-id epfv2-zoo/epfv2-small.synth --metrics-file runs/synthetic_small/metrics.json --out epfv2_zoo/weights/epfv2-small.synth --bundle
+  - epfv2 evaluate epfv2-small.synth          # the bundled weights, the same numbers

@@ -1,20 +1,20 @@
-# Facts of the weight 'epfv1-small': its registry record (epfv2_zoo/hub/records.py reads it) and its model card's
+# Facts of the weight 'epfv1-small.synth': its registry record (epfv2_zoo/hub/records.py reads it) and its model card's
 # text (model_cards/template.md). Schema: the docstring of epfv2_zoo/hub/records.py.
-name: epfv1-small
+name: epfv1-small.synth
 architecture: epfv1-small
-# The repo folder ships inside the package (epfv2_zoo/weights/epfv1-small/): `epfv2_zoo.load` reads it
+# The repo folder ships inside the package (epfv2_zoo/weights/epfv1-small.synth/): `epfv2_zoo.load` reads it
 # offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
-repo_id: epfv2-zoo/epfv1-small
-revision: e407c40f823cb23634166436fa6c0b24aa49fed0
+repo_id: epfv2-zoo/epfv1-small.synth
+revision: ac42f8a06177fea5acc98991c5403e864979dad7
 files:
-  config.json: 7150017e1a5bd2693a46d787473834b79bef828ac5b75adac2c26663a6c4410b
+  config.json: d6547986956d711421166d9950358a96762d08ec60365f0750596d419ce02776
   model.safetensors: 1fd1367793aa585ced17838bbe5d41199a1182b6bf193f4f4bf7d0422ff22d89
   rig.json: 346345a664d97a86cb5d8bb2d903fdc2a319e982df7b880d2b4949e10e519e26
 rig: synthetic_egobody3m
 training_data: 'The built-in synthetic egocentric rig (epfv2_zoo.data.synthetic: procedurally animated capsule bodies
   rendered through the simulated EgoBody3M-like 4-camera monochrome Double Sphere headset, 64x96 px per view) - not
-  real data. Two stages, as epfv2-small-synth: the test_resnet image encoder was first trained from random
+  real data. Two stages, as epfv2-small.synth: the test_resnet image encoder was first trained from random
   initialisation on 2D joint heatmaps of the synthetic views (recipe synthetic_heatmap, 2000 steps), then frozen
   while EgoPoseFormer v1 (per-joint queries, the MLP proposal and three deformable stereo-attention PRFormer
   layers) trained on 96 synthetic sequences (recipe synthetic_epfv1_small, 1500 steps, 1 CPU core).'
@@ -24,7 +24,7 @@ license: apache-2.0
 license_name: null
 license_link: null
 summary: 'EgoPoseFormer v1 at epfv2-small''s size (test_resnet, 4 views at 64x96, C = 32): the Table 1 baseline that
-  trains on 2 CPU cores beside epfv2-small-synth, under the same encoder, objective and data.'
+  trains on 2 CPU cores beside epfv2-small.synth, under the same encoder, objective and data.'
 intended_use: 'Comparing egocentric 3D body tracking architectures (the EPFv2 paper''s Table 1) on the same
   data, rig, objective and metrics as EPFv2.'
 limitations: 'A baseline for comparison, not a model to deploy. Trained on the synthetic rig only, it has never seen a
@@ -40,10 +40,10 @@ metrics:                         # measured by metrics_command; equal to config.
   mpjpe_legs: 11.21598344610919
   mpjpe_feet: 21.771145342984298
 metrics_dataset: "the synthetic rig's test split (8 held-out subjects and motions, streamed frame by frame, 8 sequences of 32 frames at 64x96, data seed 0, recipe synthetic_epfv1_small), headset frame"
-metrics_command: "epfv2 evaluate epfv1-small"
+metrics_command: "epfv2 evaluate epfv1-small.synth"
 reproduce:
   - epfv2 fit --config synthetic_heatmap      # stage 1: heatmap pre-training of the encoder
   - epfv2 fit --config synthetic_epfv1_small  # stage 2: EPFv1 on the frozen encoder
   - epfv2 evaluate runs/synthetic_epfv1_small/checkpoints/last.ckpt --out runs/synthetic_epfv1_small/metrics.json
-  - epfv2 publish runs/synthetic_epfv1_small/checkpoints/last.ckpt --name epfv1-small --repo-id epfv2-zoo/epfv1-small --metrics-file runs/synthetic_epfv1_small/metrics.json --out epfv2_zoo/weights/epfv1-small --bundle
-  - epfv2 evaluate epfv1-small          # the bundled weights, the same numbers
+  - epfv2 publish runs/synthetic_epfv1_small/checkpoints/last.ckpt --name epfv1-small.synth --repo-id epfv2-zoo/epfv1-small.synth --metrics-file runs/synthetic_epfv1_small/metrics.json --out epfv2_zoo/weights/epfv1-small.synth --bundle
+  - epfv2 evaluate epfv1-small.synth          # the bundled weights, the same numbers

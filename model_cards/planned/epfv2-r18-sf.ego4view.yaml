@@ -1,11 +1,11 @@
-# Facts of the weight 'epfv2-r18-sf': its registry record (epfv2_zoo/hub/records.py reads it) and its model card's
+# Facts of the weight 'epfv2-r18-sf.ego4view': its registry record (epfv2_zoo/hub/records.py reads it) and its model card's
 # text (model_cards/template.md). Schema: the docstring of epfv2_zoo/hub/records.py.
-name: epfv2-r18-sf
+name: epfv2-r18-sf.ego4view
 architecture: epfv2-r18-sf
 # No weights exist yet: nothing has been trained or pushed. `epfv2_zoo.load("epfv2-r18-sf")` still loads a local
 # install of the repo id (e.g. made by `epfv2 demo`) from the Hugging Face cache.
 status: not yet trained
-repo_id: epfv2-zoo/epfv2-r18-sf
+repo_id: epfv2-zoo/epfv2-r18-sf.ego4view
 revision: null
 files:
   config.json: null

@@ -1,11 +1,11 @@
-# Facts of the weight 'epfv2-mnv4s': its registry record (epfv2_zoo/hub/records.py reads it) and its model card's
+# Facts of the weight 'epfv2-mnv4s.synth': its registry record (epfv2_zoo/hub/records.py reads it) and its model card's
 # text (model_cards/template.md). Schema: the docstring of epfv2_zoo/hub/records.py.
-name: epfv2-mnv4s
+name: epfv2-mnv4s.synth
 architecture: epfv2-mnv4s
-# The repo folder ships inside the package (epfv2_zoo/weights/epfv2-mnv4s/): `epfv2_zoo.load` reads it offline
+# The repo folder ships inside the package (epfv2_zoo/weights/epfv2-mnv4s.synth/): `epfv2_zoo.load` reads it offline
 # through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: not yet trained
-repo_id: epfv2-zoo/epfv2-mnv4s
+repo_id: epfv2-zoo/epfv2-mnv4s.synth
 revision: null
 files:
   config.json: null

@@ -1,11 +1,11 @@
-# Facts of the weight 'epfv2-r18': its registry record (epfv2_zoo/hub/records.py reads it) and its model card's
+# Facts of the weight 'epfv2-r18.synth': its registry record (epfv2_zoo/hub/records.py reads it) and its model card's
 # text (model_cards/template.md). Schema: the docstring of epfv2_zoo/hub/records.py.
-name: epfv2-r18
+name: epfv2-r18.synth
 architecture: epfv2-r18
 # No weights exist yet: nothing has been trained or pushed. `epfv2_zoo.load("epfv2-r18")` still loads a local
 # install of the repo id (e.g. made by `epfv2 demo`) from the Hugging Face cache.
 status: not yet trained
-repo_id: epfv2-zoo/epfv2-r18
+repo_id: epfv2-zoo/epfv2-r18.synth
 revision: null
 files:
   config.json: null
