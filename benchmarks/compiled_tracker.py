@@ -18,7 +18,7 @@ import torch
 
 from epfv2_zoo import load
 from epfv2_zoo.bench.cpu import features
-from epfv2_zoo.bench.latency import interleaved_median_ms
+from epfv2_zoo.bench.timing import interleaved_median_ms
 from epfv2_zoo.export.inputs import synthetic_clip
 
 

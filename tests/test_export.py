@@ -199,14 +199,11 @@ def test_cli_bench_latency_quick(tmp_path, capsys):
 def test_decoder_step_benchmark_times_the_decoder_export_bare_and_through_the_runtime():
     from epfv2_zoo.bench.decoder_step import DecoderStepReport, format_report, profile_step
 
-    (p,) = profile_step("epfv2-tiny", peak_gflops=50.0, warmup=1, repeats=3, profiled=2, compiled=False)
+    p = profile_step("epfv2-tiny", peak_gflops=50.0, warmup=1, repeats=3, profiled=2, compiled=False)
     assert p.step_ms > 0 and p.onnx_ms > 0 and p.runtime_ms > 0 and p.tracker_ms > 0
     assert p.onnx_max_diff < 1e-4  # both the bare session and OnnxTracker.step give the eager step's outputs
     report = DecoderStepReport(cpu="cpu", threads=1, gemm_peak_gflops=50.0, profiles=[p])
-    assert "through the eager tracker" in format_report(report)
-    # An old baseline copy whose tracker takes no features= has no tracker row: the line is left out, no NaN.
-    p.tracker_ms = None
-    assert "through the eager tracker" not in format_report(report) and "nan" not in format_report(report)
+    assert "through the eager tracker" in format_report(report) and "nan" not in format_report(report)
 
 
 def test_batched_streams_benchmark_times_every_batch_on_both_paths():

@@ -1,4 +1,7 @@
-"""Benchmark harnesses over the library (never imported by a library layer): the ablation study (:mod:`~epfv2_zoo.bench.study`), int8
-against fp32 (:mod:`~epfv2_zoo.bench.quantization`), the loader throughput (:mod:`~epfv2_zoo.bench.loader_throughput`),
-the prepared GPU check (:mod:`~epfv2_zoo.bench.gpu_check`) and the CPU's features every speed figure is printed with
-(:mod:`~epfv2_zoo.bench.cpu`)."""
+"""The harnesses behind ``epfv2 bench`` (:mod:`epfv2_zoo.commands.bench` lists them): streaming latency
+(:mod:`~epfv2_zoo.bench.latency`), the ablation study (:mod:`~epfv2_zoo.bench.study`), int8 against fp32
+(:mod:`~epfv2_zoo.bench.quantization`), the decoder step's profile (:mod:`~epfv2_zoo.bench.decoder_step`) and batched
+streams (:mod:`~epfv2_zoo.bench.batched_streams`); the loader throughput (:mod:`~epfv2_zoo.bench.loader_throughput`,
+run by ``benchmarks/loader_throughput.py``); with what they time with (:mod:`~epfv2_zoo.bench.timing`,
+:mod:`~epfv2_zoo.bench.cpu`). Never imported by a library layer; it imports no command. Developer tools and
+one-off experiments live in ``benchmarks/`` at the repository root."""

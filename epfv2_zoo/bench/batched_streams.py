@@ -8,7 +8,7 @@ decoder-mode export in onnxruntime, all timed round-robin in one process; the fi
 and its ratio to batch 1 of the same path. With the default batches (1 to 16) the run takes about 8 minutes on 2 AVX2
 cores, most of it filling the caches through the backbone.
 
-Entry points: ``python benchmarks/batched_streams.py`` and :func:`run`.
+Entry points: ``epfv2 bench batched-streams`` and :func:`run`.
 """
 
 from __future__ import annotations
@@ -18,6 +18,10 @@ import json
 import statistics
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+
+from epfv2_zoo.bench.cpu import describe
+from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
+from epfv2_zoo.bench.decoder_step import round_robin, steady_state_step
 
 HELP = "The decoder + heads KV step per stream when B streams are stepped as one batch (eager and onnxruntime)."
 
@@ -51,10 +55,6 @@ def run(model_name: str = "epfv2-r18", batches: tuple[int, ...] = DEFAULT_BATCHE
         log: Callable[[str], None] = print) -> BatchedStreamsReport:
     """Time the step at every batch size (module docstring) on ``threads`` torch / onnxruntime threads."""
     import torch
-
-    from epfv2_zoo.bench.cpu import describe
-    from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
-    from epfv2_zoo.bench.decoder_step import round_robin, steady_state_step
 
     if not batches or min(batches) < 1:
         raise ValueError(f"batch sizes must be positive, got {batches}")
@@ -105,10 +105,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, help="also write the report as JSON")
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="benchmarks/batched_streams.py", description=HELP)
-    add_arguments(parser)
-    args = parser.parse_args(argv)
+def run_cli(args: argparse.Namespace) -> int:
+    """``epfv2 bench batched-streams``."""
     report = run(args.model, tuple(args.batches), args.threads, args.repeats, onnx=not args.no_onnx)
     print(format_report(report))
     if args.out:

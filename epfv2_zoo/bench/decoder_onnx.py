@@ -15,6 +15,8 @@ from pathlib import Path
 
 import torch
 
+from epfv2_zoo.bench.timing import frame_inputs, full_cache_state
+
 #: The pose outputs compared with the eager step (m; the Cholesky factor in m as well).
 COMPARED = ("joints_headset", "proposal", "cholesky")
 
@@ -27,8 +29,6 @@ def onnx_decoder_step(model, views: int = 4, height: int = 256, width: int = 320
     ``runtime_step()`` the same frame through ``OnnxTracker.step(features=...)`` (its input checks and state
     handling included, the cache reset to the same full one each call); ``max_diff`` is the largest difference of
     either's :data:`COMPARED` outputs to the eager step's (a graph that differs is not timed silently)."""
-    from epfv2_zoo.bench.decoder_step import full_cache_state
-    from epfv2_zoo.bench.latency import frame_inputs
     from epfv2_zoo.export.check import ort_session
     from epfv2_zoo.export.onnx_export import export_onnx
     from epfv2_zoo.export.split import make_wrapper

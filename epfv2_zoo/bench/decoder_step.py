@@ -11,7 +11,7 @@ Figures, all from one process:
 
 * the step's median wall time over ``repeats`` calls (no profiler attached);
 * its FLOPs (:func:`~epfv2_zoo.models.efficiency.flops_per_call`, multiply-add = 2) and this machine's float32 GEMM
-  peak (:func:`~epfv2_zoo.bench.latency.gemm_peak_gflops`) measured in the same run: the step's time over its FLOP
+  peak (:func:`~epfv2_zoo.bench.timing.gemm_peak_gflops`) measured in the same run: the step's time over its FLOP
   cost at that peak says how far it is from compute-bound;
 * per module (inclusive ``record_function`` scopes around the parts' calls) and per op (self CPU time) from
   ``torch.profiler`` over ``profiled`` further calls; profiler times carry its own per-op overhead, so read them as
@@ -22,20 +22,21 @@ Figures, all from one process:
   (``epfv2 export --mode decoder``) run by onnxruntime, bare and through ``OnnxTracker.step(features=...)``
   (:mod:`epfv2_zoo.bench.decoder_onnx`), timed round-robin with the eager one.
 
-Entry points: ``python benchmarks/decoder_step.py`` and :func:`run_profile`.
+Entry points: ``epfv2 bench decoder-step`` and :func:`run_profile`.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib
-import inspect
 import json
 import statistics
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
+
+from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
+from epfv2_zoo.bench.timing import build_model, frame_inputs, full_cache_state, interleaved_times, precomputed_features
 
 HELP = "torch.profiler breakdown (per module, per op) of the streaming decoder + heads KV step."
 
@@ -70,7 +71,7 @@ class StepProfile:
     profiled_ms: float  # profiler wall time per step (its overhead included)
     modules: list[ModuleTime] = field(default_factory=list)
     ops: list[OpTime] = field(default_factory=list)
-    tracker_ms: float | None = None  # median wall time of model.stream()'s eager step, same features (the user's call)
+    tracker_ms: float = 0.0  # median wall time of model.stream()'s eager step, same features (the user's call)
     compiled_ms: float | None = None  # median wall time of model.stream(compile=True)'s step, same features
     compiled_ms_min: float | None = None
     compile_s: float | None = None  # its first call: tracing and code generation
@@ -134,52 +135,26 @@ def module_scopes(model) -> Iterator[list[str]]:
             delattr(obj, attr)
 
 
-def full_cache_state(model, clip, **step_kwargs):
-    """The stream state after the first ``window - 1`` frames of ``clip`` (the export rig's synthetic clip of
-    :func:`~epfv2_zoo.bench.latency.frame_inputs`): a full KV cache, the steady state of a running tracker.
-    ``step_kwargs`` go to every ``forward_step`` (a tracker's ``projector``). Call under no_grad or inference mode."""
-    needs_pose = model.query.needs_headset_pose
-    state = model.init_stream_state(clip.images.shape[0])
-    for t in range(model.cfg.decoder.window - 1):
-        images, pose = clip.frame(t)
-        _, state = model.forward_step(images, clip.rig, pose if needs_pose else None, state, **step_kwargs)
-    return state
 
-
-def steady_state_step(name: str, views: int = 4, height: int = 256, width: int = 320, package: str = "epfv2_zoo",
-                      batch: int = 1):
+def steady_state_step(name: str, views: int = 4, height: int = 256, width: int = 320, batch: int = 1):
     """``(model, step)``: ``step()`` runs one decoder + heads KV step of ``name`` for ``batch`` streams with a full
     cache (backbone features precomputed) and the rig's projector built once, as ``model.stream()``'s tracker does.
-    Call it under ``torch.inference_mode``. ``package``: the importable name of the zoo to build it with
-    (``--baseline``: an older copy of the package, renamed, profiled side by side in the same process; it has no
-    projector)."""
-
+    Call it under ``torch.inference_mode``."""
     import torch
 
-    from epfv2_zoo.bench.latency import frame_inputs
+    from epfv2_zoo.geometry.rig_batch import ViewProjector
 
-    try:
-        latency = importlib.import_module(f"{package}.bench.latency")
-    except ModuleNotFoundError:  # a copy of the zoo from before the harness moved out of the export layer
-        latency = importlib.import_module(f"{package}.export.latency")
-    LatencySettings, _build, _precomputed_features = (latency.LatencySettings, latency._build,  # noqa: N806
-                                                      latency._precomputed_features)
-    try:
-        ViewProjector = importlib.import_module(f"{package}.geometry.rig_batch").ViewProjector  # noqa: N806
-    except AttributeError:
-        ViewProjector = None  # noqa: N806
-
-    torch.manual_seed(0)  # the same random weights for every package
-    model, views, (h, w) = _build(name, LatencySettings(models=(name,), views=views, height=height, width=width))
-    _, clip, images, pose = frame_inputs(model, views, h, w, batch)  # plain tensors, a RigBatch: any package reads them
+    torch.manual_seed(0)  # the same random weights in every run
+    model, views, (h, w) = build_model(name, views, height, width)
+    _, clip, images, pose = frame_inputs(model, views, h, w, batch)
     with torch.inference_mode():
-        extra = {} if ViewProjector is None else {"projector": ViewProjector(clip.rig)}
-        state = full_cache_state(model, clip, **extra)
+        projector = ViewProjector(clip.rig)
+        state = full_cache_state(model, clip, projector=projector)
         features = model.encode(images[:, None])
 
     def step():
-        with _precomputed_features(model, features):
-            return model.forward_step(images, clip.rig, pose, state, **extra)
+        with precomputed_features(model, features):
+            return model.forward_step(images, clip.rig, pose, state, projector=projector)
 
     return model, step
 
@@ -190,8 +165,6 @@ def tracker_steady_state_step(model, views: int = 4, height: int = 256, width: i
     checks and the tracker's own work included: what a user's call costs), the cache filled with the same
     ``window - 1`` frames first. ``first_s``: the first call's time (with ``compile``, tracing and code generation)."""
     import torch
-
-    from epfv2_zoo.bench.latency import frame_inputs
 
     _, clip, images, pose = frame_inputs(model, views, height, width)
     needs_pose = model.query.needs_headset_pose
@@ -250,28 +223,17 @@ def step_flops(model, step: Callable[[], object]) -> int:
 
 
 def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int = 200, profiled: int = 50,
-                 top_ops: int = 25, baseline: str | None = None, compiled: bool = True,
-                 onnx: bool = True) -> list[StepProfile]:
-    """Wall time, FLOPs and the profiler's per-module and per-op tables of ``name``'s KV step; with ``baseline`` (a
-    package name) the same for that package's code; with ``compiled`` the wall time of the compiled tracker's step
+                 top_ops: int = 25, compiled: bool = True, onnx: bool = True) -> StepProfile:
+    """Wall time, FLOPs and the profiler's per-module and per-op tables of ``name``'s KV step, and the same step
+    through the eager tracker; with ``compiled`` the wall time of the compiled tracker's step
     (:func:`tracker_steady_state_step`); with ``onnx`` that of the decoder-mode export in onnxruntime
-    (:func:`~epfv2_zoo.bench.decoder_onnx.onnx_decoder_step`). All steps are timed round-robin. Returns
-    ``[this, baseline]``."""
+    (:func:`~epfv2_zoo.bench.decoder_onnx.onnx_decoder_step`). All steps are timed round-robin."""
     import torch
 
-    from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
-
-    built = {"epfv2_zoo": steady_state_step(name)}
-    if baseline:
-        built[baseline] = steady_state_step(name, package=baseline)
-    timed = {key: step for key, (_, step) in built.items()}
-    for key, (model, _) in built.items():
-        tracker_cls = importlib.import_module(f"{key}.models.streaming").StreamingTracker
-        if "features" in inspect.signature(tracker_cls.step).parameters:  # not in old baselines
-            timed[f"{key} tracker"] = tracker_steady_state_step(model)[0]
+    model, eager_step = steady_state_step(name)
+    timed = {"eager": eager_step, "eager tracker": tracker_steady_state_step(model)[0]}
     compile_s = diff = None
     if compiled:
-        model, eager_step = built["epfv2_zoo"]
         timed["compiled"], compile_s = tracker_steady_state_step(model, compile=True)
         with torch.no_grad():
             want, got = eager_step()[0].frame(0), timed["compiled"]()
@@ -280,28 +242,22 @@ def profile_step(name: str, peak_gflops: float, warmup: int = 20, repeats: int =
                        for k in ("joints_headset", "proposal", "cholesky"))
     onnx_diff = None
     if onnx:
-        timed["onnx"], timed["runtime"], onnx_diff = onnx_decoder_step(built["epfv2_zoo"][0],
-                                                                       threads=torch.get_num_threads())
-    profiles = []
+        timed["onnx"], timed["runtime"], onnx_diff = onnx_decoder_step(model, threads=torch.get_num_threads())
     times = round_robin(timed, warmup, repeats)
     with torch.inference_mode():
-        for key, (model, step) in built.items():
-            modules, ops, ops_per_step, profiled_ms = module_breakdown(model, step, profiled, top_ops)
-            label = name if key == "epfv2_zoo" else f"{name} ({key})"
-            profiles.append(StepProfile(model=label, step_ms=statistics.median(times[key]), step_ms_min=min(times[key]),
-                                        flops=step_flops(model, step), peak_gflops=peak_gflops,
-                                        ops_per_step=ops_per_step, profiled_ms=profiled_ms, modules=modules, ops=ops,
-                                        tracker_ms=(statistics.median(times[f"{key} tracker"])
-                                                    if f"{key} tracker" in times else None)))
+        modules, ops, ops_per_step, profiled_ms = module_breakdown(model, eager_step, profiled, top_ops)
+    profile = StepProfile(model=name, step_ms=statistics.median(times["eager"]), step_ms_min=min(times["eager"]),
+                          flops=step_flops(model, eager_step), peak_gflops=peak_gflops, ops_per_step=ops_per_step,
+                          profiled_ms=profiled_ms, modules=modules, ops=ops,
+                          tracker_ms=statistics.median(times["eager tracker"]))
     if compiled:
-        profiles[0].compiled_ms = statistics.median(times["compiled"])
-        profiles[0].compiled_ms_min = min(times["compiled"])
-        profiles[0].compile_s, profiles[0].compiled_max_diff = compile_s, diff
+        profile.compiled_ms, profile.compiled_ms_min = statistics.median(times["compiled"]), min(times["compiled"])
+        profile.compile_s, profile.compiled_max_diff = compile_s, diff
     if onnx:
-        profiles[0].onnx_ms, profiles[0].onnx_ms_min = statistics.median(times["onnx"]), min(times["onnx"])
-        profiles[0].onnx_max_diff = onnx_diff
-        profiles[0].runtime_ms = statistics.median(times["runtime"])
-    return profiles
+        profile.onnx_ms, profile.onnx_ms_min = statistics.median(times["onnx"]), min(times["onnx"])
+        profile.onnx_max_diff = onnx_diff
+        profile.runtime_ms = statistics.median(times["runtime"])
+    return profile
 
 
 def _grad_mode(key: str):
@@ -313,12 +269,10 @@ def _grad_mode(key: str):
 
 
 def round_robin(timed: dict[str, Callable[[], object]], warmup: int, repeats: int) -> dict[str, list[float]]:
-    """:func:`~epfv2_zoo.bench.latency.interleaved_times` of the steps, each in its grad mode: the bare eager steps
+    """:func:`~epfv2_zoo.bench.timing.interleaved_times` of the steps, each in its grad mode: the bare eager steps
     under inference_mode, the compiled tracker (key ``"compiled"``) under the no_grad it compiled in (the grad mode
     is one of its graph's guards), an eager tracker (a key ending in ``" tracker"``) in no context: its ``step``
     sets its own."""
-    from epfv2_zoo.bench.latency import interleaved_times
-
     return interleaved_times(timed, warmup, repeats, context=_grad_mode)
 
 
@@ -334,13 +288,12 @@ class DecoderStepReport:
 
 
 def run_profile(models: tuple[str, ...] = DEFAULT_MODELS, threads: int = 1, repeats: int = 200, profiled: int = 50,
-                baseline: str | None = None, log: Callable[[str], None] = print,
+                log: Callable[[str], None] = print,
                 compiled: bool = True, onnx: bool = True) -> DecoderStepReport:
     """Profile every model's KV step on ``threads`` torch threads (restored afterwards); see :func:`profile_step`."""
     import torch
 
     from epfv2_zoo.bench.cpu import describe
-    from epfv2_zoo.bench.latency import gemm_peak_gflops
 
     before = torch.get_num_threads()
     torch.set_num_threads(threads)
@@ -349,8 +302,8 @@ def run_profile(models: tuple[str, ...] = DEFAULT_MODELS, threads: int = 1, repe
         log(f"float32 GEMM peak (2048^2 torch.mm, {threads} thread(s)): {peak:.1f} GFLOP/s")
         report = DecoderStepReport(cpu=describe(), threads=threads, gemm_peak_gflops=peak)
         for name in models:
-            report.profiles += profile_step(name, peak, repeats=repeats, profiled=profiled, baseline=baseline,
-                                            compiled=compiled, onnx=onnx)
+            report.profiles.append(profile_step(name, peak, repeats=repeats, profiled=profiled, compiled=compiled,
+                                                onnx=onnx))
     finally:
         torch.set_num_threads(before)
     return report
@@ -363,9 +316,8 @@ def format_report(report: DecoderStepReport) -> str:
         lines += [f"{p.model}: decoder + heads KV step {p.step_ms:.2f} ms median (min {p.step_ms_min:.2f}), "
                   f"{p.flops / 1e6:.1f} MFLOPs = {p.flop_cost_ms:.3f} ms at the GEMM peak: "
                   f"{p.ratio_to_flop_cost:.1f}x its FLOP cost; {p.ops_per_step:.0f} aten ops per step",
-                  *([] if p.tracker_ms is None else [
-                      f"  through the eager tracker (model.stream(rig).step(..., features=...): its casts, feature "
-                      f"checks, inference mode and output copies included): {p.tracker_ms:.2f} ms median"]),
+                  f"  through the eager tracker (model.stream(rig).step(..., features=...): its casts, feature "
+                  f"checks, inference mode and output copies included): {p.tracker_ms:.2f} ms median",
                   *([] if p.compiled_ms is None else [
                       f"  compiled (model.stream(rig, compile=True)): {p.compiled_ms:.2f} ms median (min "
                       f"{p.compiled_ms_min:.2f}), {p.step_ms / p.compiled_ms:.2f}x faster than eager in this run, "
@@ -384,15 +336,6 @@ def format_report(report: DecoderStepReport) -> str:
         width = max(len(o.name) for o in p.ops)
         lines += [f"    {o.name:<{width}}  {o.self_ms:6.3f} ms  {o.calls:6.1f} calls" for o in p.ops]
         lines.append("")
-    by_name = {p.model: p for p in report.profiles}
-    for p in report.profiles:
-        if " (" in p.model and p.model.split(" (")[0] in by_name:
-            new = by_name[p.model.split(" (")[0]]
-            lines.append(f"{new.model}: {p.step_ms / new.step_ms:.2f}x faster than {p.model} in this run "
-                         f"({new.step_ms:.2f} against {p.step_ms:.2f} ms; {new.ops_per_step:.0f} against "
-                         f"{p.ops_per_step:.0f} aten ops)" + ("" if p.tracker_ms is None or new.tracker_ms is None else
-                         f"; through the tracker {p.tracker_ms / new.tracker_ms:.2f}x ({new.tracker_ms:.2f} against "
-                         f"{p.tracker_ms:.2f} ms)"))
     return "\n".join(lines)
 
 
@@ -401,26 +344,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--repeats", type=int, default=200, help="timed steps (median) per model")
     parser.add_argument("--profiled", type=int, default=50, help="steps under the profiler per model")
-    parser.add_argument("--baseline", default=None, metavar="PACKAGE",
-                        help="also profile an older copy of the zoo importable as PACKAGE (side by side, same run; "
-                             "see docs/results/decoder_step.md for making one with git archive)")
     parser.add_argument("--no-compile", action="store_true",
                         help="skip the compiled tracker's row (its first call compiles for about a minute per model)")
     parser.add_argument("--no-onnx", action="store_true", help="skip the onnxruntime row (the decoder-mode export)")
     parser.add_argument("--out", default=None, help="also write the report as JSON")
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="benchmarks/decoder_step.py", description=HELP)
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.baseline and args.baseline.rsplit("/", 1)[0] != args.baseline:  # a folder holding the package
-        import sys
-
-        folder, args.baseline = args.baseline.rsplit("/", 1)
-        sys.path.insert(0, folder)
-    report = run_profile(tuple(args.models), args.threads, args.repeats, args.profiled, args.baseline,
-                         compiled=not args.no_compile, onnx=not args.no_onnx)
+def run(args: argparse.Namespace) -> int:
+    """``epfv2 bench decoder-step``."""
+    report = run_profile(tuple(args.models), args.threads, args.repeats, args.profiled, compiled=not args.no_compile, onnx=not args.no_onnx)
     print(format_report(report))
     if args.out:
         from pathlib import Path

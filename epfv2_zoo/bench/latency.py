@@ -35,14 +35,16 @@ import argparse
 import contextlib
 import json
 import platform
-import random
-import statistics
 import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
+from epfv2_zoo.bench.decoder_step import module_breakdown, step_flops, tracker_steady_state_step
+from epfv2_zoo.bench.timing import (build_model, frame_inputs, full_cache_state, gemm_peak_gflops,
+                                    interleaved_median_ms, precomputed_features)
 from epfv2_zoo.paper import LATENCY_MACHINE, LATENCY_MS
 
 HELP = ("Per-frame streaming latency (eager fp32 / bf16, onnxruntime fp32 / int8, the torch-free runtime, the decoder "
@@ -111,51 +113,6 @@ class LatencyReport:
         return json.dumps(asdict(self), indent=2)
 
 
-def interleaved_times(rows: dict[str, Callable[[], object]], warmup: int, repeats: int,
-                      context: Callable[[str], contextlib.AbstractContextManager] | None = None,
-                      ) -> dict[str, list[float]]:
-    """Wall times (ms) of each row over ``repeats`` calls after ``warmup`` calls, timed round-robin (one call of
-    every row per repeat), so that load from other processes on a shared machine hits every row alike. Each round
-    calls the rows in a new (seeded) random order: a call right after another kind of work (an onnxruntime session,
-    a compiled graph) finds colder caches, and in a fixed order the same row would always pay for it. ``context``:
-    a context manager per row name, entered around each of its calls (e.g. a grad mode)."""
-    enter = context or (lambda _: contextlib.nullcontext())
-    for _ in range(warmup):
-        for name, fn in rows.items():
-            with enter(name):
-                fn()
-    times: dict[str, list[float]] = {name: [] for name in rows}
-    names, order = list(rows), random.Random(0)
-    for _ in range(repeats):
-        order.shuffle(names)
-        for name in names:
-            with enter(name):
-                t0 = time.perf_counter()
-                rows[name]()
-                times[name].append((time.perf_counter() - t0) * 1e3)
-    return times
-
-
-def interleaved_median_ms(rows: dict[str, Callable[[], object]], warmup: int, repeats: int) -> dict[str, float]:
-    """Median wall time (ms) of each row: :func:`interleaved_times`."""
-    return {name: statistics.median(ts) for name, ts in interleaved_times(rows, warmup, repeats).items()}
-
-
-def gemm_peak_gflops(n: int = 2048, warmup: int = 2, repeats: int = 10) -> float:
-    """Best float32 ``torch.mm`` throughput of ``n x n`` matrices over ``repeats`` calls (GFLOP/s, 2 n^3 FLOPs
-    per product; the best call, since a peak is what the hardware can reach when nothing else runs)."""
-    import torch
-
-    a, b = torch.randn(n, n), torch.randn(n, n)
-    for _ in range(warmup):
-        torch.mm(a, b)
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        torch.mm(a, b)
-        best = min(best, time.perf_counter() - t0)
-    return 2 * n**3 / best / 1e9
-
 
 def machine_info(threads: int) -> dict:
     import onnxruntime
@@ -171,49 +128,11 @@ def machine_info(threads: int) -> dict:
             "python": platform.python_version()}
 
 
-@contextlib.contextmanager
-def _precomputed_features(model, features) -> Iterator[None]:
-    """Make ``model.encode`` return fixed ``(features, pos)``: times the decoder and heads without the backbone."""
-    model.encode = lambda images: features
-    try:
-        yield
-    finally:
-        del model.encode
-
-
-def _build(name: str, s: LatencySettings):
-    from epfv2_zoo.models.registry import create_model, get_config
-
-    cfg = get_config(name)
-    views = s.views or cfg.num_views
-    size = (s.height or cfg.image_size[0], s.width or cfg.image_size[1])
-    overrides = {}
-    if views != cfg.num_views:
-        overrides["num_views"] = views
-    if size != tuple(cfg.image_size):
-        overrides.update(image_size=size, backbone__image_size=size)
-    return create_model(name, **overrides).eval(), views, size
-
-
-def frame_inputs(model, views: int, h: int, w: int, batch: int = 1):
-    """``(rig, clip, images, pose)``: the export rig, a ``window``-frame synthetic clip of ``batch`` streams, its last
-    frame's images ``(B, V, C, H, W)`` and headset pose ``(B, 4, 4)`` (None for models without a headset query)."""
-    from epfv2_zoo.export.inputs import default_export_rig, synthetic_clip
-
-    window = model.cfg.decoder.window
-    rig = default_export_rig(views, h, w, model.cfg.backbone.in_chans)
-    clip = synthetic_clip(rig, batch, window, h, w)
-    images, pose = clip.frame(window - 1)
-    return rig, clip, images, pose if model.query.needs_headset_pose else None
-
 
 def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: int) -> ModelLatency:
     """All per-frame figures of one registered model (see the module docstring)."""
     import torch
 
-    from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
-    from epfv2_zoo.bench.decoder_step import (full_cache_state, module_breakdown, step_flops,
-                                              tracker_steady_state_step)
     from epfv2_zoo.export.check import ort_session
     from epfv2_zoo.export.onnx_export import export_onnx
     from epfv2_zoo.export.quantize import calibration_feeds, quantize_export, synthetic_calibration
@@ -222,7 +141,7 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
     from epfv2_zoo.models.efficiency import flops_per_call
     from epfv2_zoo.runtime import OnnxTracker
 
-    model, views, (h, w) = _build(name, s)
+    model, views, (h, w) = build_model(name, s.views, s.height, s.width)
     window = model.cfg.decoder.window
     needs_pose = model.query.needs_headset_pose
     rig, clip, images, pose = frame_inputs(model, views, h, w)
@@ -260,11 +179,11 @@ def measure_model(name: str, s: LatencySettings, peak_gflops: float, threads: in
         clip_pose = clip.world_from_headset if needs_pose else None
 
         def decoder_step() -> None:
-            with _precomputed_features(model, frame_features):
+            with precomputed_features(model, frame_features):
                 step()
 
         def decoder_window() -> None:
-            with _precomputed_features(model, clip_features):
+            with precomputed_features(model, clip_features):
                 model(clip.images, rig_batch, clip_pose)
 
         rows: dict[str, Callable[[], object]] = {"fp32": step, "bf16": step_bf16, "decoder_step": decoder_step,

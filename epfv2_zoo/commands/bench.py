@@ -4,7 +4,9 @@ A benchmark is a module exposing ``HELP`` (one line), ``add_arguments(parser)`` 
 contract of the zoo commands), registered in :data:`BENCHMARKS`; adding one is one entry.
 ``ablations``: the paper's ablation study on the synthetic rig (:mod:`epfv2_zoo.bench.study`);
 ``latency``: per-frame streaming latency beside the paper's table (:mod:`epfv2_zoo.bench.latency`);
-``quantization``: int8 against float32 onnxruntime (:mod:`epfv2_zoo.bench.quantization`).
+``quantization``: int8 against float32 onnxruntime (:mod:`epfv2_zoo.bench.quantization`);
+``decoder-step``: the streaming decoder + heads KV step under torch.profiler (:mod:`epfv2_zoo.bench.decoder_step`);
+``batched-streams``: that step per stream when B streams share a batch (:mod:`epfv2_zoo.bench.batched_streams`).
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ BENCHMARKS: dict[str, str] = {
     "latency": "epfv2_zoo.bench.latency",
     "ablations": "epfv2_zoo.bench.study.cli",
     "quantization": "epfv2_zoo.bench.quantization",
+    "decoder-step": "epfv2_zoo.bench.decoder_step",
+    "batched-streams": "epfv2_zoo.bench.batched_streams",
 }
 
 
