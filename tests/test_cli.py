@@ -51,7 +51,7 @@ def test_version_and_python_m(capsys):
 
 #: Old spellings -> (the new flag's dest, the value it gets, the old spelling the notice names).
 OLD_SPELLINGS = [
-    (["evaluate", "epfv2-small-synth"], "model", "epfv2-small-synth", "the positional WEIGHTS"),
+    (["evaluate", "epfv2-small.synth"], "model", "epfv2-small.synth", "the positional WEIGHTS"),
     (["evaluate", "--model", "m", "--no-progress"], "quiet", True, "--no-progress"),
     (["export", "epfv2-tiny", "--out", "x.onnx"], "model", "epfv2-tiny", "the positional NAME_OR_PATH"),
     (["export", "--model", "m", "--out", "x.onnx", "--height", "96"], "image_size", [96, None], "--height"),

@@ -12,8 +12,8 @@ from epfv2_zoo.cli import main
 from epfv2_zoo.commands.device import resolve_device
 
 #: Each command that runs a network, with the arguments it needs to get as far as loading the weights.
-COMMANDS = {"demo": ["demo", "--out", "{tmp}/d"], "evaluate": ["evaluate", "--model", "epfv2-small-synth"],
-            "viz": ["viz", "--model", "epfv2-small-synth", "--out", "{tmp}/v"],
+COMMANDS = {"demo": ["demo", "--out", "{tmp}/d"], "evaluate": ["evaluate", "--model", "epfv2-small.synth"],
+            "viz": ["viz", "--model", "epfv2-small.synth", "--out", "{tmp}/v"],
             "track": ["track", "{tmp}/no-recording", "--rig", "{tmp}/rig.json"]}
 
 

@@ -1,6 +1,6 @@
 """``epfv2 demo``: the main job, end to end on the built-in synthetic rig, in well under a minute on 2 CPU cores.
 
-1. Load the bundled weights (``epfv2-small-synth``, shipped inside the package) through :func:`epfv2_zoo.load`:
+1. Load the bundled weights (``epfv2-small.synth``, shipped inside the package) through :func:`epfv2_zoo.load`:
    offline, sha256-checked, the same code path as a Hub download. No training.
 2. Stream held-out sequences of that model's synthetic test split frame by frame through ``model.stream()`` (the
    KV-cache tracker; ``--sequences``, default 4).
@@ -31,7 +31,7 @@ from epfv2_zoo.commands.flags import add_deprecated, add_quiet
 from epfv2_zoo.viz.rerun_log import INSTALL_HINT
 
 #: The weights the demo runs by default (bundled inside the package).
-DEFAULT_WEIGHTS = "epfv2-small-synth"
+DEFAULT_WEIGHTS = "epfv2-small.synth"
 #: What ``--train`` trains by default, and the synthetic recipe of each trainable record.
 DEFAULT_TRAIN = "epfv2-r18"
 TRAIN_RECIPES = {"epfv2-r18": "synthetic_r18", "epfv2-mnv4s": "synthetic_mnv4s"}

@@ -5,7 +5,7 @@ mean pose.
 (``--motion-kinds wide`` also changes the repertoire of the test and training splits).
 
 ``WEIGHTS`` (``--model``; the old positional spelling still works, with a notice) is a weight name
-(``epfv2-small-synth``), ``hf-hub:org/repo[@rev]``, a repo folder, or a training checkpoint (``.ckpt``). The data
+(``epfv2-small.synth``), ``hf-hub:org/repo[@rev]``, a repo folder, or a training checkpoint (``.ckpt``). The data
 come from the recipe it was trained with (``config.json``'s ``training.recipe``, or
 ``--recipe``), which must train on the synthetic rig. Prints one table (cm, headset frame) and, with ``--out``,
 writes the JSON that ``epfv2 publish --metrics-file`` puts on a model card. ``--device``
@@ -23,7 +23,7 @@ from epfv2_zoo.commands.device import add_device, resolve_device
 from epfv2_zoo.commands.flags import add_model, add_quiet, require_model
 
 #: What ``--model`` takes.
-WEIGHTS = "a weight name (epfv2-small-synth), hf-hub:org/repo[@rev], a repo folder or a training checkpoint (.ckpt)"
+WEIGHTS = "a weight name (epfv2-small.synth), hf-hub:org/repo[@rev], a repo folder or a training checkpoint (.ckpt)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--limb-layers", action=argparse.BooleanOptionalAction, default=None,
                         help="motion with (or, --no-limb-layers, without) arm and leg layers the headset does not "
                              "announce (default: the recipe's); --no-limb-layers --motion-kinds classic is the "
-                             "standard split the bundled epfv2-small-synth was trained on")
+                             "standard split the bundled epfv2-small.synth was trained on")
     parser.add_argument("--batch-size", type=int, default=None,
                         help="sequences streamed together (default: the recipe's eval batch size)")
     parser.add_argument("--out", default=None,

@@ -21,7 +21,7 @@ from pathlib import Path
 from epfv2_zoo.commands.device import DEVICE_HELP, add_device, resolve_device
 from epfv2_zoo.commands.flags import add_model, add_quiet
 
-DEFAULT_MODEL = "epfv2-small-synth"
+DEFAULT_MODEL = "epfv2-small.synth"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
