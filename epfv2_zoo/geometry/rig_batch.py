@@ -18,17 +18,35 @@ once per rig, :func:`project_to_views` once per call, and both then run the same
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, NamedTuple, Sequence
+from typing import NamedTuple, Protocol, Sequence
 
 import torch
 
 from epfv2_zoo.geometry.cameras import get_camera_model
 from epfv2_zoo.geometry.transforms import invert_transform
 
-if TYPE_CHECKING:
-    from epfv2_zoo.geometry.rig import Rig
-
 Tensor = torch.Tensor
+
+
+class CameraSpec(Protocol):
+    """What :meth:`RigBatch.from_rigs` reads of a camera (:class:`epfv2_zoo.geometry.rig.Camera` has it). A
+    protocol rather than the class itself, because ``rig`` builds on this module."""
+
+    model: str
+    params: Sequence[float]
+    width: int
+    height: int
+    headset_from_camera: Sequence[Sequence[float]]
+
+
+class RigSpec(Protocol):
+    """What :meth:`RigBatch.from_rigs` reads of a rig (:class:`epfv2_zoo.geometry.rig.Rig` has it)."""
+
+    name: str
+    cameras: Sequence[CameraSpec]
+
+    @property
+    def num_views(self) -> int: ...
 
 
 @dataclass
@@ -74,7 +92,7 @@ class RigBatch:
         return self.model_ids.shape[1]
 
     @classmethod
-    def from_rigs(cls, rigs: Sequence[Rig], dtype: torch.dtype = torch.float32,
+    def from_rigs(cls, rigs: Sequence[RigSpec], dtype: torch.dtype = torch.float32,
                   device: torch.device | str | None = None) -> RigBatch:
         """Stack ``rigs`` (one per sample, all with the same number of views) into a batch."""
         if not rigs:

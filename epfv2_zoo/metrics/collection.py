@@ -25,7 +25,7 @@ import torch
 from torch import nn
 
 from epfv2_zoo.losses.student_t import DEFAULT_NU
-from epfv2_zoo.metrics import functional as F
+import epfv2_zoo.metrics.functional as F
 from epfv2_zoo.metrics.pose import MPJPE, MPJVE, PAMPJPE, PCK3D, PerPartMPJPE, Units, unit_scale
 from epfv2_zoo.metrics.uncertainty import UncertaintyCalibration
 

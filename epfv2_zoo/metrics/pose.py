@@ -23,7 +23,7 @@ import torch
 from torchmetrics import Metric
 
 from epfv2_zoo.body.skeleton import EGOBODY3M_SKELETON
-from epfv2_zoo.metrics import functional as F
+import epfv2_zoo.metrics.functional as F
 
 Tensor = torch.Tensor
 Units = Literal["m", "cm", "mm"]

@@ -24,7 +24,7 @@ import torch
 from torchmetrics import Metric
 
 from epfv2_zoo.losses.student_t import DEFAULT_NU
-from epfv2_zoo.metrics import functional as F
+import epfv2_zoo.metrics.functional as F
 from epfv2_zoo.metrics.pose import accumulate, as_float64
 
 Tensor = torch.Tensor

@@ -13,6 +13,7 @@ from epfv2_zoo.body import get_skeleton
 from epfv2_zoo.layers.decoder_layer import PoseDecoderLayer
 from epfv2_zoo.layers.position_encoding import PositionEncoding2D
 from epfv2_zoo.models.backbones import FeatureProjection, build_backbone
+from epfv2_zoo.models.baselines.build import BUILDERS
 from epfv2_zoo.models.config import EPFv2Config
 from epfv2_zoo.models.epfv2 import EPFv2
 from epfv2_zoo.models.heads import ProposalHead, UncertaintyHead, build_refine_head
@@ -30,8 +31,6 @@ def _decoder_layers(cfg: EPFv2Config, count: int) -> nn.ModuleList:
 def build_model(cfg: EPFv2Config):
     """The network ``cfg`` describes: an :class:`EPFv2`, or a baseline when ``cfg.architecture`` names one."""
     if cfg.architecture != "epfv2":
-        from epfv2_zoo.models.baselines.build import BUILDERS
-
         return BUILDERS[cfg.architecture](cfg)
     return _build_epfv2(cfg)
 

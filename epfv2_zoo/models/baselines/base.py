@@ -17,7 +17,7 @@ from torch import nn
 from epfv2_zoo.body import Skeleton
 from epfv2_zoo.geometry.rig import RigBatch
 from epfv2_zoo.geometry.transforms import apply_transform
-from epfv2_zoo.models import epfv2 as epfv2_module
+import epfv2_zoo.models.epfv2 as epfv2_module
 from epfv2_zoo.models.config import EPFv2Config
 from epfv2_zoo.models.epfv2 import EPFv2, EPFv2Output
 
