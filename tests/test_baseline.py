@@ -124,7 +124,7 @@ def test_image_reliance_scores_a_checkpoint(tmp_path):
           "--trainer.limit_val_batches", "1", "--trainer.check_val_every_n_epoch", "null",
           "--trainer.default_root_dir", str(tmp_path), "--trainer.logger", "false",
           "--trainer.enable_progress_bar", "false"]) == 0
-    (ckpt,) = (tmp_path / "checkpoints").glob("*.ckpt")  # Lightning's default checkpoint callback
+    ckpt = tmp_path / "checkpoints" / "last.ckpt"  # the recipe's RunCheckpoint (best.ckpt lies beside it)
     module = _benchmark("image_reliance")
     fresh = module.main(["--config", recipe, "--data", data])
     trained = module.main(["--ckpt", str(ckpt), "--config", recipe, "--data", data])
