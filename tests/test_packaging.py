@@ -26,10 +26,14 @@ SKIP = {".git", ".venv", "runs", "build", "dist", "demo_outputs", "__pycache__",
 pytestmark = pytest.mark.slow
 
 
+#: Source folders the wheel carries, and where they land in it (pyproject's package-dir mapping).
+PACKAGED = {"epfv2_zoo": "epfv2_zoo", "recipes": "epfv2_zoo/recipes/files", "model_cards": "epfv2_zoo/model_cards"}
+
+
 def _package_files(root: Path) -> set[str]:
-    """Files of ``epfv2_zoo/`` a wheel must carry: everything in the source tree but caches."""
-    pkg = root / "epfv2_zoo"
-    return {p.relative_to(root).as_posix() for p in pkg.rglob("*")
+    """Files a wheel must carry, by their path in the wheel: everything in the packaged folders but caches."""
+    return {f"{dest}/{p.relative_to(root / src).as_posix()}" for src, dest in PACKAGED.items()
+            for p in (root / src).rglob("*")
             if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc" and not p.name.startswith(".")}
 
 
@@ -52,11 +56,11 @@ def test_the_wheel_carries_every_package_file(wheel):
     expected = _package_files(REPO)
     assert expected - names == set(), "missing from the wheel"
     # what load, publish, demo and the recipes read, named explicitly
-    for needed in ("epfv2_zoo/hub/model_cards/template.md", "epfv2_zoo/hub/model_cards/epfv2-small-synth.yaml",
-                   "epfv2_zoo/weights/epfv2-small-synth/model.safetensors",
-                   "epfv2_zoo/weights/epfv2-small-synth/config.json", "epfv2_zoo/weights/epfv2-small-synth/rig.json",
-                   "epfv2_zoo/weights/epfv2-small-synth/README.md", "epfv2_zoo/recipes/synthetic_small.yaml",
-                   "epfv2_zoo/recipes/README.md", "epfv2_zoo/geometry/example_rig.yaml"):
+    for needed in ("epfv2_zoo/model_cards/template.md", "epfv2_zoo/model_cards/epfv2-small.synth.yaml",
+                   "epfv2_zoo/weights/epfv2-small.synth/model.safetensors",
+                   "epfv2_zoo/weights/epfv2-small.synth/config.json", "epfv2_zoo/weights/epfv2-small.synth/rig.json",
+                   "epfv2_zoo/weights/epfv2-small.synth/README.md", "epfv2_zoo/recipes/files/synthetic_small.yaml",
+                   "epfv2_zoo/recipes/files/README.md", "epfv2_zoo/geometry/example_rig.yaml"):
         assert needed in names, needed
     # run-time imports are declared dependencies
     for dist in ("jinja2", "huggingface-hub", "lightning", "timm", "torchmetrics", "pytorch-kinematics", "tqdm"):
@@ -76,7 +80,7 @@ def test_an_installed_copy_works_from_outside_the_checkout(wheel, tmp_path):
         from epfv2_zoo.cli import main
 
         site = {str(site)!r}
-        model = epfv2_zoo.load("epfv2-small-synth")
+        model = epfv2_zoo.load("epfv2-small.synth")
         tracker = model.stream()
         h, w = model.cfg.image_size
         out = tracker.step(torch.full((4, 1, h, w), 0.5), torch.eye(4))
