@@ -121,13 +121,14 @@ def stream_probe_metrics(model: torch.nn.Module, sequences: Sequence[EgoBatch], 
         raise ValueError("stream_probe_metrics needs labelled sequences (joints_headset)")
     was_training = model.training
     model.eval()
-    metrics = {mode: PoseMetrics.from_skeleton(model.skeleton, units=units, pa_mpjpe=pa_mpjpe, uncertainty=uncertainty)
-               for mode in modes}
+    device = next(model.parameters()).device  # the sequences (CPU tensors) go where the network is
+    metrics = {mode: PoseMetrics.from_skeleton(model.skeleton, units=units, pa_mpjpe=pa_mpjpe, uncertainty=uncertainty
+                                               ).to(device) for mode in modes}
     work = [(mode, group) for mode in modes for group in _groups(sequences, batch_size)]
     try:
         for mode, group in (progress(work) if progress is not None else work):
-            batch = collate_batches([sequences[i] for i in group])
-            images = torch.cat([probe_images(sequences, i, mode) for i in group])
+            batch = collate_batches([sequences[i] for i in group]).to(device)
+            images = torch.cat([probe_images(sequences, i, mode) for i in group]).to(device)
             out = stream_batch(model, batch, images)
             metrics[mode].update(out.joints_headset, batch.joints_headset, batch.joint_valid, batch.frame_valid,
                                  chol=out.cholesky if uncertainty else None)
