@@ -85,7 +85,7 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path, say=pri
             raise RuntimeError(f"training wrote no checkpoint under {root}")
         ckpt = found[-1]
     record = get_record(name)
-    folder = publish_checkpoint(ckpt, out / "published" / name, name, repo_id=record.repo_id,
+    folder = publish_checkpoint(ckpt, out / "published" / record.name, record.name, repo_id=record.repo_id,
                                 training_data=record.training_data)
     commit = install_to_cache(folder.path, record.repo_id)
     say(f"[demo] published {name} to {folder.path} and installed it in the local Hugging Face cache as "

@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"installed into the local Hugging Face cache as {args.repo_id}@main (local commit {commit})")
     if args.bundle:
         print(f"to ship it inside the package as {args.name!r}, put the folder at epfv2_zoo/weights/{args.name} and "
-              f"these lines in epfv2_zoo/hub/model_cards/{args.name}.yaml:")
+              f"these lines in model_cards/{args.name}.yaml:")
         print(record_update(folder, folder_commit(folder.path), status="bundled"))
     if args.push:
         commit = push_folder(folder.path, args.repo_id, private=args.private or None)
