@@ -1,5 +1,6 @@
-"""Training from shards through the real CLI: a run SIGKILLed mid-epoch resumes with the batch after its checkpoint
-(the same batches as an uninterrupted run), and under DDP (2 CPU processes, gloo) the ranks split an epoch."""
+"""Training from shards: a run killed mid-epoch resumes with the batch after its checkpoint and the epochs of an
+uninterrupted run (in process, and SIGKILLed through the real CLI), and under DDP (2 CPU processes, gloo) the ranks
+split an epoch."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import lightning as L
 import pytest
 import torch
 import yaml
@@ -40,6 +42,64 @@ def fit_cmd(root: Path, data: str, *extra: str) -> list[str]:
 def batches(root: Path, rank: int = 0) -> list[dict]:
     lines = (root / "batches" / f"rank{rank}.jsonl").read_text().splitlines()
     return [json.loads(line) for line in lines]
+
+
+class Killed(Exception):
+    """What :class:`KillAt` raises: the process's end, as far as the checkpoints on disk are concerned."""
+
+
+class KillAt(L.Callback):
+    """Raise :class:`Killed` before the batch of ``global_step == step`` (its predecessors' checkpoints written)."""
+
+    def __init__(self, step: int) -> None:
+        self.step = step
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        if trainer.global_step == self.step:
+            raise Killed
+
+
+class Recorder(L.LightningModule):
+    """One parameter, no real loss: records ``(global_step, current_epoch, clips)`` of every training batch."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.weight = torch.nn.Parameter(torch.zeros(1))
+        self.seen: list[tuple[int, int, list[str]]] = []
+
+    def training_step(self, batch, batch_idx):
+        self.seen.append((self.global_step, self.current_epoch, batch.clip_keys()))
+        return (self.weight ** 2).sum()
+
+    def configure_optimizers(self):
+        return torch.optim.SGD(self.parameters(), lr=0.1)
+
+
+def fit_in_process(root: Path, train: Path, *callbacks: L.Callback, ckpt_path: str | None = None) -> Recorder:
+    """8 steps of :class:`Recorder` over ``train`` (6 clips, batch 2: 3 steps an epoch), a checkpoint every step."""
+    from epfv2_zoo.train.data import ShardDataModule
+
+    every_step = L.pytorch.callbacks.ModelCheckpoint(root, "{step}", every_n_train_steps=1, save_top_k=-1)
+    trainer = L.Trainer(max_steps=8, limit_val_batches=0, logger=False, enable_progress_bar=False,
+                        enable_model_summary=False, accelerator="cpu", default_root_dir=root,
+                        callbacks=[every_step, *callbacks])
+    module = Recorder()
+    try:
+        trainer.fit(module, ShardDataModule(train=str(train), batch_size=2, num_workers=0), ckpt_path=ckpt_path)
+    except Killed:
+        pass
+    return module
+
+
+def test_a_run_resumed_mid_epoch_counts_its_epochs_as_an_uninterrupted_one(smoke_shards, tmp_path):
+    """litdata's loader left its restore flag set after the resumed epoch: Lightning ran an empty epoch after it and
+    reported epoch 2 as 3 (epfv2_zoo.train.streaming)."""
+    _, train = smoke_shards("train")
+    reference = fit_in_process(tmp_path / "full", train).seen
+    killed = fit_in_process(tmp_path / "killed", train, KillAt(5)).seen
+    resumed = fit_in_process(tmp_path / "killed", train, ckpt_path=str(tmp_path / "killed" / "step=4.ckpt")).seen
+    assert [(s, e) for s, e, _ in reference] == [(0, 0), (1, 0), (2, 0), (3, 1), (4, 1), (5, 1), (6, 2), (7, 2)]
+    assert killed[:4] + resumed == reference  # resumed mid-epoch 1 (its second batch), into epoch 2 = the 3rd
 
 
 @pytest.mark.slow
@@ -73,10 +133,7 @@ def test_a_killed_run_resumes_mid_epoch_with_the_same_batches(smoke_shards, tmp_
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     reference = batches(tmp_path / "full")
     assert [b["step"] for b in reference] == list(range(8))
-    # The batches (step and clips) equal; Lightning's own epoch counter is not compared: after a mid-epoch resume
-    # Lightning 2.6 counts the next epoch twice (epoch 3 where the uninterrupted run says 2), while litdata's epoch,
-    # which drives the shuffle, stays right.
-    assert [(b["step"], b["clips"]) for b in before + batches(killed)] == [(b["step"], b["clips"]) for b in reference]
+    assert before + batches(killed) == reference  # step, Lightning's epoch and clips of every batch
     assert reference[1]["epoch"] == 0 and reference[4]["epoch"] == 1  # the resume point is mid-epoch 1
     assert sorted(c for b in reference[:3] for c in b["clips"]) == sorted(c for b in reference[3:6] for c in b["clips"])
     assert [b["clips"] for b in reference[:3]] != [b["clips"] for b in reference[3:6]]  # reshuffled per epoch

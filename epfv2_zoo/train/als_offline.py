@@ -85,10 +85,10 @@ class OfflineALSDataModule(SyntheticALSDataModule):
         return PseudoLabelShards(self.shard_dir, shuffle=shuffle, seed=run_seed())
 
     def train_dataloader(self) -> CombinedLoader:
-        from litdata import StreamingDataLoader
+        from epfv2_zoo.train.streaming import ResumableStreamingDataLoader
 
         labeled = self._loader(limit_dataset(self.dataset("train"), self.max_train_clips), shuffle=True)
-        unlabeled = StreamingDataLoader(self.pseudo_labeled(), batch_size=self.unlabeled_batch_size,
-                                        num_workers=self.num_workers, collate_fn=collate_pseudo_labeled,
-                                        persistent_workers=self.num_workers > 0)
+        unlabeled = ResumableStreamingDataLoader(self.pseudo_labeled(), batch_size=self.unlabeled_batch_size,
+                                                 num_workers=self.num_workers, collate_fn=collate_pseudo_labeled,
+                                                 persistent_workers=self.num_workers > 0)
         return CombinedLoader({"labeled": labeled, "unlabeled": unlabeled}, mode="max_size_cycle")

@@ -232,10 +232,9 @@ class ShardDataModule(L.LightningDataModule):
     so a recipe swaps its ``data:`` block and nothing else. Training order is litdata's shuffle of ``(seed, epoch)``
     with the run's seed (:func:`run_seed`). The training loader is a ``litdata.StreamingDataLoader``: Lightning saves
     its state in every checkpoint, so a run resumed from a mid-epoch checkpoint continues with the batch after the
-    last one it trained on (tests/test_shards_training.py: a SIGKILLed run resumed sees the uninterrupted run's
-    batches; Lightning 2.6's ``current_epoch`` runs one ahead after such a resume, which the step-based recipes do not
-    use, while litdata's own epoch, which drives the shuffle, is right). Under DDP / multi-node each rank streams a
-    disjoint part of every epoch.
+    last one it trained on, and the epochs after it are counted as in an uninterrupted run
+    (:mod:`epfv2_zoo.train.streaming`; tests/test_shards_training.py: a killed run resumed sees the uninterrupted run's
+    batches and epochs). Under DDP / multi-node each rank streams a disjoint part of every epoch.
 
     Args:
         train / val / test / predict: shard folders (local, or a litdata URL such as ``s3://bucket/shards``); None
@@ -277,11 +276,11 @@ class ShardDataModule(L.LightningDataModule):
         return None
 
     def _loader(self, dataset: EgoShardDataset, batch_size: int):
-        from litdata import StreamingDataLoader
+        from epfv2_zoo.train.streaming import ResumableStreamingDataLoader
 
-        return StreamingDataLoader(dataset, batch_size=batch_size, num_workers=self.num_workers,
-                                   collate_fn=collate_batches, pin_memory=self.pin_memory,
-                                   persistent_workers=self.num_workers > 0)
+        return ResumableStreamingDataLoader(dataset, batch_size=batch_size, num_workers=self.num_workers,
+                                            collate_fn=collate_batches, pin_memory=self.pin_memory,
+                                            persistent_workers=self.num_workers > 0)
 
     def train_dataloader(self):
         return self._loader(self.dataset("train", shuffle=True), self.batch_size)
