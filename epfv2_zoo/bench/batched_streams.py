@@ -22,8 +22,13 @@ from dataclasses import asdict, dataclass, field
 from epfv2_zoo.bench.cpu import describe
 from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
 from epfv2_zoo.bench.decoder_step import round_robin, steady_state_step
+from epfv2_zoo.bench.progress import progress_log
 
-HELP = "The decoder + heads KV step per stream when B streams are stepped as one batch (eager and onnxruntime)."
+HELP = ("The decoder + heads KV step per stream when B streams are stepped as one batch (eager and onnxruntime), on "
+        "the CPU (no --device: the dispatch cost it measures is the CPU's).")
+
+#: The flags shared with every command (added by ``epfv2 bench``).
+GRAMMAR = {"quiet": "no progress lines on stderr (the report is printed all the same)"}
 
 DEFAULT_BATCHES = (1, 2, 4, 8, 16)
 
@@ -107,7 +112,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_cli(args: argparse.Namespace) -> int:
     """``epfv2 bench batched-streams``."""
-    report = run(args.model, tuple(args.batches), args.threads, args.repeats, onnx=not args.no_onnx)
+    report = run(args.model, tuple(args.batches), args.threads, args.repeats, onnx=not args.no_onnx,
+                 log=progress_log(args.quiet))
     print(format_report(report))
     if args.out:
         from pathlib import Path

@@ -36,9 +36,14 @@ from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 
 from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
+from epfv2_zoo.bench.progress import progress_log
 from epfv2_zoo.bench.timing import build_model, frame_inputs, full_cache_state, interleaved_times, precomputed_features
 
-HELP = "torch.profiler breakdown (per module, per op) of the streaming decoder + heads KV step."
+HELP = ("torch.profiler breakdown (per module, per op) of the streaming decoder + heads KV step, on the CPU (no "
+        "--device: the profile and the GEMM peak are the CPU's).")
+
+#: The flags shared with every command (added by ``epfv2 bench``).
+GRAMMAR = {"quiet": "no progress lines on stderr (the report is printed all the same)"}
 
 #: Models profiled by default: the paper's latency-table backbones (the decoder is the same C = 128 config).
 DEFAULT_MODELS = ("epfv2-r18", "epfv2-mnv4s")
@@ -302,6 +307,8 @@ def run_profile(models: tuple[str, ...] = DEFAULT_MODELS, threads: int = 1, repe
         log(f"float32 GEMM peak (2048^2 torch.mm, {threads} thread(s)): {peak:.1f} GFLOP/s")
         report = DecoderStepReport(cpu=describe(), threads=threads, gemm_peak_gflops=peak)
         for name in models:
+            log(f"profiling {name}'s decoder step" + (" (its compiled tracker compiles for about a minute)"
+                                                     if compiled else ""))
             report.profiles.append(profile_step(name, peak, repeats=repeats, profiled=profiled, compiled=compiled,
                                                 onnx=onnx))
     finally:
@@ -352,7 +359,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``epfv2 bench decoder-step``."""
-    report = run_profile(tuple(args.models), args.threads, args.repeats, args.profiled, compiled=not args.no_compile, onnx=not args.no_onnx)
+    report = run_profile(tuple(args.models), args.threads, args.repeats, args.profiled, log=progress_log(args.quiet),
+                         compiled=not args.no_compile, onnx=not args.no_onnx)
     print(format_report(report))
     if args.out:
         from pathlib import Path

@@ -25,8 +25,9 @@ AVX512-BF16, VNNI, AVX-512, AVX2): bf16 is fast only with AMX / AVX512-BF16 and 
 figures from machines of one kind can differ several-fold; compare ratios within one run.
 
 The paper measured on an Intel Xeon Platinum 8339HC CPU and an NVIDIA A100 GPU (plain PyTorch and TensorRT on the
-GPU, ONNX on the CPU); this machine differs, so compare ratios, not absolute times. Entry points:
-``epfv2 bench latency [--quick] [--out results.json]`` and ``python benchmarks/latency.py``.
+GPU, ONNX on the CPU); this machine differs, so compare ratios, not absolute times. It measures the CPU by definition
+(no ``--device``). Entry points: ``epfv2 bench latency [--quick] [--image-size H W] [--out results.json]`` and
+``python benchmarks/latency.py``.
 """
 
 from __future__ import annotations
@@ -43,12 +44,17 @@ from pathlib import Path
 
 from epfv2_zoo.bench.decoder_onnx import onnx_decoder_step
 from epfv2_zoo.bench.decoder_step import module_breakdown, step_flops, tracker_steady_state_step
+from epfv2_zoo.bench.progress import progress_log
 from epfv2_zoo.bench.timing import (build_model, frame_inputs, full_cache_state, gemm_peak_gflops,
                                     interleaved_median_ms, precomputed_features)
 from epfv2_zoo.paper import LATENCY_MACHINE, LATENCY_MS
 
-HELP = ("Per-frame streaming latency (eager fp32 / bf16, onnxruntime fp32 / int8, the torch-free runtime, the decoder "
-        "step and its breakdown) vs the paper.")
+HELP = ("Per-frame streaming latency on the CPU (eager fp32 / bf16, onnxruntime fp32 / int8, the torch-free runtime, "
+        "the decoder step and its breakdown) vs the paper's CPU rows; no --device: CPU latency by definition.")
+
+#: The flags shared with every command (added by ``epfv2 bench``; ``--height`` / ``--width`` are their old spelling).
+GRAMMAR = {"image_size": "image size in pixels (default 256 320; --quick: the model's own)",
+           "quiet": "no progress lines on stderr (the report is printed all the same)"}
 
 PAPER_MODELS = ("epfv2-r18", "epfv2-mnv4s")
 QUICK_MODEL = "epfv2-tiny"
@@ -230,6 +236,10 @@ def run_latency(s: LatencySettings, log: Callable[[str], None] = print) -> Laten
     """Measure every model of ``s`` (and the GEMM peak) in this process (``s.threads`` applies only meanwhile)."""
     import torch
 
+    from epfv2_zoo.models.registry import get_config
+
+    for name in s.models:  # an unknown name is one line before any measuring (not after the GEMM peak's)
+        get_config(name)
     before = torch.get_num_threads()
     if s.threads is not None:
         torch.set_num_threads(s.threads)
@@ -344,7 +354,7 @@ def format_report(report: LatencyReport) -> str:
                 row[r.model] = "--" if hit is None else f"{100 * hit['share']:.0f}%"
             table.append(row)
         lines += ["", "Where the KV step goes (torch.profiler, inclusive scopes, % of the profiled step; sub-scopes "
-                      "after a slash; `python benchmarks/decoder_step.py` prints ms and the top ops):", "",
+                      "after a slash; `epfv2 bench decoder-step` prints ms and the top ops):", "",
                   format_table(table)]
     return "\n".join(lines)
 
@@ -353,8 +363,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--models", nargs="+", default=None,
                         help=f"registered names (default {' '.join(PAPER_MODELS)}; --quick: {QUICK_MODEL})")
     parser.add_argument("--views", type=int, default=None, help="views V (default 4; --quick: the model's)")
-    parser.add_argument("--height", type=int, default=None, help="image height (default 256; --quick: the model's)")
-    parser.add_argument("--width", type=int, default=None, help="image width (default 320; --quick: the model's)")
     parser.add_argument("--repeats", type=int, default=None, help="timed calls per row (default 10; --quick: 3)")
     parser.add_argument("--warmup", type=int, default=None, help="warm-up calls per row (default 3; --quick: 1)")
     parser.add_argument("--threads", type=int, default=None, help="torch and onnxruntime threads (default: torch's)")
@@ -368,11 +376,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def settings_from_args(args: argparse.Namespace) -> LatencySettings:
+    """The settings of ``epfv2 bench latency``'s flags; a side left out of ``--image-size`` (the old ``--height`` or
+    ``--width`` alone) keeps its default."""
     quick = args.quick
     pick = (lambda value, normal, fast: value if value is not None else (fast if quick else normal))
+    height, width = args.image_size or (None, None)
+    if any(x is not None and x < 1 for x in (height, width)):
+        raise ValueError(f"--image-size must be two positive numbers of pixels (H W), got {height} {width}")
     return LatencySettings(
         models=tuple(args.models) if args.models else ((QUICK_MODEL,) if quick else PAPER_MODELS),
-        views=pick(args.views, 4, None), height=pick(args.height, 256, None), width=pick(args.width, 320, None),
+        views=pick(args.views, 4, None), height=pick(height, 256, None), width=pick(width, 320, None),
         warmup=pick(args.warmup, 3, 1), repeats=pick(args.repeats, 10, 3), threads=args.threads,
         onnx=not args.no_onnx, int8=not getattr(args, "no_int8", False),
         breakdown=not getattr(args, "no_breakdown", False), gemm_size=1024 if quick else 2048,
@@ -380,7 +393,7 @@ def settings_from_args(args: argparse.Namespace) -> LatencySettings:
 
 
 def run(args: argparse.Namespace) -> int:
-    report = run_latency(settings_from_args(args))
+    report = run_latency(settings_from_args(args), log=progress_log(args.quiet))
     print(format_report(report))
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -390,6 +403,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python benchmarks/latency.py``: this benchmark's own flags only (the shared ones, ``--image-size`` and
+    ``--quiet``, are ``epfv2 bench latency``'s, since the bench layer imports no command)."""
     parser = argparse.ArgumentParser(prog="benchmarks/latency.py", description=HELP)
     add_arguments(parser)
+    parser.set_defaults(image_size=None, quiet=False)
     return run(parser.parse_args(argv))

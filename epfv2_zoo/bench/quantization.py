@@ -4,10 +4,10 @@ deployment with only the backbone in int8 (``--mode encoder --quantize int8`` be
 
 Latency: ``OnnxTracker.step`` (the torch-free runtime, so its small overhead is included) on fixed random frames,
 median of ``repeats`` after ``warmup`` steps, per model and thread count; models with random weights at the paper's
-input (latency does not depend on the weights). Accuracy: the bundled ``epfv2-small-synth`` streamed through every
-test sequence of its recipe, float32 and int8, scored with the benchmark metrics, and the max abs difference of the
-int8 joints to the float32 ones. The CPU line (:func:`epfv2_zoo.bench.cpu.describe`) is printed with the rows: int8
-is fast only with VNNI / AMX, and the goals are ratios within one run.
+input (latency does not depend on the weights). Accuracy: the bundled ``epfv2-small.synth`` (or ``--model``)
+streamed through every test sequence of its recipe, float32 and int8, scored with the benchmark metrics, and the max
+abs difference of the int8 joints to the float32 ones. The CPU line (:func:`epfv2_zoo.bench.cpu.describe`) is printed
+with the rows: int8 is fast only with VNNI / AMX, and the goals are ratios within one run.
 """
 
 from __future__ import annotations
@@ -22,9 +22,11 @@ from typing import Any
 
 import numpy as np
 
+from epfv2_zoo.bench.progress import progress_log
 from epfv2_zoo.export.quantize import DEFAULT_KEEP_FLOAT
 
-BUNDLED = "epfv2-small-synth"
+#: The weights whose accuracy change is measured by default (``--model``): trained on the synthetic rig.
+BUNDLED = "epfv2-small.synth"
 
 
 @dataclass
@@ -49,7 +51,8 @@ class QuantizationReport:
     max_abs_diff_m: float = float("nan")
     split_max_abs_diff_m: float = float("nan")
     keep_float: tuple[str, ...] = DEFAULT_KEEP_FLOAT
-    #: ``OnnxTracker.step`` against the bare ``InferenceSession.run`` on prepared feeds (the bundled fp32 model, 1
+    weights: str = BUNDLED  # those of the accuracy rows
+    #: ``OnnxTracker.step`` against the bare ``InferenceSession.run`` on prepared feeds (those weights in fp32, 1
     #: thread): what the torch-free runtime adds per frame (input checks, state feed-back).
     runtime_ms: float = float("nan")
     session_ms: float = float("nan")
@@ -65,7 +68,7 @@ class QuantizationReport:
             lines.append("(split: the int8 encoder beside the float32 decoder, OnnxTracker(decoder, encoder=...))")
         if self.accuracy:
             keys = ["mpjpe", "mpjve", "pa_mpjpe"] + sorted(k for k in self.accuracy["fp32"] if k.startswith("mpjpe/"))
-            lines += ["", f"Accuracy of {BUNDLED} on its synthetic test split, streamed (cm; "
+            lines += ["", f"Accuracy of {self.weights} on its synthetic test split, streamed (cm; "
                           f"kept float32: {', '.join(self.keep_float) or 'nothing'}; split: int8 encoder only):",
                       f"{'':<13}" + "".join(f"{k.replace('mpjpe/', ''):>11}" for k in keys)]
             for name, values in self.accuracy.items():
@@ -78,7 +81,7 @@ class QuantizationReport:
                          + ("" if self.split_max_abs_diff_m != self.split_max_abs_diff_m else
                             f" (split: {100 * self.split_max_abs_diff_m:.2f} cm)"))
         if self.runtime_ms == self.runtime_ms:
-            lines += ["", f"torch-free runtime, {BUNDLED} fp32, 1 thread: OnnxTracker.step {self.runtime_ms:.2f} ms, "
+            lines += ["", f"torch-free runtime, {self.weights} fp32, 1 thread: OnnxTracker.step {self.runtime_ms:.2f} ms, "
                           f"bare InferenceSession.run {self.session_ms:.2f} ms: overhead "
                           f"{self.runtime_ms - self.session_ms:.2f} ms per frame"]
         return "\n".join(lines)
@@ -170,8 +173,9 @@ def streamed_metrics(path: Path, data_cfg: Any, skeleton: Any,
 
 def run(models: tuple[str, ...] = ("epfv2-mnv4s", "epfv2-r18"), threads: tuple[int, ...] = (1, 2),
         keep_float: tuple[str, ...] = DEFAULT_KEEP_FLOAT, calibration_sequences: int = 4,
-        accuracy: bool = True, log=print) -> QuantizationReport:
-    """Measure every row (module docstring) and return the report."""
+        accuracy: bool = True, log=print, weights: str = BUNDLED) -> QuantizationReport:
+    """Measure every row (module docstring) and return the report; the accuracy rows are ``weights``' (trained on
+    the synthetic rig)."""
     import torch
 
     from epfv2_zoo.bench.cpu import describe
@@ -179,7 +183,7 @@ def run(models: tuple[str, ...] = ("epfv2-mnv4s", "epfv2-r18"), threads: tuple[i
     from epfv2_zoo.hub import load
     from epfv2_zoo.models.registry import create_model
 
-    report = QuantizationReport(cpu=describe(), keep_float=tuple(keep_float))
+    report = QuantizationReport(cpu=describe(), keep_float=tuple(keep_float), weights=weights)
     before = torch.get_num_threads()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
@@ -193,8 +197,8 @@ def run(models: tuple[str, ...] = ("epfv2-mnv4s", "epfv2-r18"), threads: tuple[i
                 report.latency.append(LatencyRow(name, n, step_latency_ms(fp32, n), step_latency_ms(int8, n),
                                                  step_latency_ms(decoder, n, encoder=encoder)))
         if accuracy:
-            log(f"[quantization] {BUNDLED}: accuracy on its synthetic test split ...")
-            model = load(BUNDLED)
+            log(f"[quantization] {weights}: accuracy on its synthetic test split ...")
+            model = load(weights)
             fp32, int8 = _int8_pair(model, folder, keep_float, calibration_sequences)
             data_cfg, _ = synthetic_config_of_recipe(model.hub_info.config.training.recipe)
             ref, ref_joints = streamed_metrics(fp32, data_cfg, model.skeleton)
@@ -210,7 +214,12 @@ def run(models: tuple[str, ...] = ("epfv2-mnv4s", "epfv2-r18"), threads: tuple[i
     return report
 
 
-HELP = "int8 against float32 onnxruntime: per-frame latency (1 and 2 threads) and the bundled model's accuracy change."
+HELP = ("int8 against float32 onnxruntime on the CPU: per-frame latency (1 and 2 threads) and the accuracy change of "
+        "weights trained on the synthetic rig (no --device: int8 onnxruntime runs on the CPU).")
+
+#: The flags shared with every command (added by ``epfv2 bench``).
+GRAMMAR = {"model": f"the weights whose accuracy change is measured, trained on the synthetic rig (default {BUNDLED})",
+           "quiet": "no progress lines on stderr (the report is printed all the same)"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -219,7 +228,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", nargs="+", type=int, default=[1, 2], help="onnxruntime thread counts")
     parser.add_argument("--keep-float", nargs="*", default=list(DEFAULT_KEEP_FLOAT),
                         help="op types or node names kept float32 (default: MatMul, see the module docstring)")
-    parser.add_argument("--no-accuracy", action="store_true", help="skip the bundled model's accuracy rows")
+    parser.add_argument("--no-accuracy", action="store_true", help="skip the accuracy rows of --model")
     parser.add_argument("--out", default=None, help="also write the report as JSON")
 
 
@@ -229,7 +238,8 @@ def run_cli(args: argparse.Namespace) -> int:
     unknown = [m for m in args.models if m not in list_models()]
     if unknown:
         raise ValueError(f"unknown architectures {unknown}; known: {', '.join(list_models())}")
-    report = run(tuple(args.models), tuple(args.threads), tuple(args.keep_float), accuracy=not args.no_accuracy)
+    report = run(tuple(args.models), tuple(args.threads), tuple(args.keep_float), accuracy=not args.no_accuracy,
+                 log=progress_log(args.quiet), weights=args.model or BUNDLED)
     print(report.table())
     if args.out:
         import dataclasses
