@@ -1,18 +1,21 @@
-"""Benchmark: EPFv2 per-frame streaming latency on the CPU beside the paper's supplementary latency table.
+"""EPFv2 per-frame streaming latency on the CPU beside the paper's supplementary latency table: ``epfv2 bench
+latency`` (:mod:`epfv2_zoo.bench.latency`), kept under its old path for the commands in the docs.
 
-Eager fp32, eager bf16 (CPU autocast) and onnxruntime (CPU) per frame with the KV cache, the decoder and heads
-alone (KV step vs recomputing the 16-frame window), this machine's float32 GEMM peak and the model's achieved
-fraction of it; 4 views of 256x320, ResNet-18 and MobileNetV4-S, random weights. The measuring code lives in
-:mod:`epfv2_zoo.bench.latency` (also ``epfv2 bench latency``), so the installed command and this script agree.
-
-Run: ``.venv/bin/python benchmarks/latency.py [--quick] [--repeats 10] [--threads N] [--out latency.json]``.
+Run: ``.venv/bin/python benchmarks/latency.py [--quick] [--repeats 10] [--threads N] [--image-size 256 320]``.
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 
-from epfv2_zoo.bench.latency import main
+from epfv2_zoo.commands.bench import add_benchmark_arguments, run
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python benchmarks/latency.py", description=__doc__.split("\n\n")[0])
+    add_benchmark_arguments(parser, "latency")
+    return run(parser.parse_args(argv))
+
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())
