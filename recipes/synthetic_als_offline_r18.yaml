@@ -14,7 +14,6 @@ model:
     arch: epfv2-r18                # the student's registered architecture (epfv2 info --list)
     overrides:                     # config switches, "section__field": value
       image_size: [128, 160]       # must equal the data's (and the teacher's) image_size
-      backbone__image_size: [128, 160]
     lambda_1: 0.5                  # weight of the pseudo-labeled Eq. 12 loss (paper)
     lambda_2: 0.1                  # weight of the uncertainty distillation (paper); 0 = "w/o L_uncertainty"
     distill_representation: raw    # Eq. 13 on the raw 6-vectors (teacher and student share the head) or log_cholesky

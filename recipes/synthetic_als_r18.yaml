@@ -22,7 +22,6 @@ model:
     arch: epfv2-r18                # the student
     overrides:
       image_size: [96, 128]
-      backbone__image_size: [96, 128]
     metric_units: cm
     optim:
       lr: 0.001

@@ -20,7 +20,6 @@ model:
     overrides:
       num_views: 3                 # headset-B's camera count
       image_size: [96, 128]
-      backbone__image_size: [96, 128]
     metric_units: cm
     schedule:                      # the starting model finished Eq. 12's schedules (w_d = 0, uncertainty attached):
       w_d_start: 0.0               # continue there; restarting them (w_d 1 -> 0, detached -> attached) scored worse

@@ -16,7 +16,6 @@ model:
     arch: epfv2-mnv4s              # its backbone: MobileNetV4-S, 1 input channel, its level -2 (below)
     overrides:                     # config switches, "section__field": value
       image_size: [128, 160]       # model input (H, W): the paper's 256x320 halved, what 2 CPU cores afford
-      backbone__image_size: [128, 160]
       backbone__feature_level: -2  # stride 16: the paper's 8x10 token grid per view at half its input size
     heatmap_size: [32, 40]         # (h, w): a quarter of the input (2 stride-2 deconvolutions from stride 16)
     sigma: 1.5                     # target Gaussian std, heatmap pixels

@@ -24,7 +24,6 @@ model:
     freeze_backbone: true          # keep it (and its BatchNorm statistics) fixed
     overrides:                     # config switches, "section__field": value
       image_size: [128, 160]       # model input (H, W); multiples of the backbone stride (32)
-      backbone__image_size: [128, 160]
       backbone__feature_level: -2  # stride 16 (8x10 tokens a view), as pre-trained by synthetic_heatmap_mnv4s
       decoder__window: 8           # temporal window = the clip length
     optim:

@@ -22,7 +22,6 @@ model:
     arch: epfv2-r50                # the teacher's registered architecture (must match its published config.json)
     overrides:                     # config switches, "section__field": value (as the teacher was trained)
       image_size: [128, 160]       # must equal the data's image_size
-      backbone__image_size: [128, 160]
     init_from: null                # REQUIRED on the command line: zoo name, hf-hub:org/repo@rev or published folder
 data:
   class_path: epfv2_zoo.train.data.SyntheticDataModule

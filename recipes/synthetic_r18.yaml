@@ -17,6 +17,5 @@ model:
     arch: epfv2-r18                # registered architecture (epfv2 info --list)
     overrides:                     # config switches, "section__field": value
       image_size: [96, 128]        # model input (H, W); multiples of the backbone stride (32)
-      backbone__image_size: [96, 128]
     optim:
       warmup_steps: 40             # linear warm-up steps (a CPU-length run)

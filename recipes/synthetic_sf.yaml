@@ -17,7 +17,6 @@ model:
       skeleton: egobody3m          # the synthetic body
       backbone__in_chans: 1        # monochrome synthetic cameras
       image_size: [96, 128]
-      backbone__image_size: [96, 128]
     metric_units: mm
     optim:
       lr: 0.001

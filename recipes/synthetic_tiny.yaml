@@ -12,7 +12,6 @@ model:
     overrides:                     # config switches, "section__field": value
       num_views: 4                 # the synthetic default rig has 4 cameras
       image_size: [64, 96]
-      backbone__image_size: [64, 96]
     optim:
       lr: 0.001                    # AdamW learning rate
       weight_decay: 0.0005         # not applied to norms, biases, embeddings

@@ -77,13 +77,13 @@ def test_registry_errors() -> None:
 
 
 def test_config_json_round_trip_and_validation() -> None:
-    cfg = BackboneConfig(name="test_vit", in_chans=3, image_size=(64, 80), feature_level=-2, freeze=True)
+    cfg = BackboneConfig(name="test_vit", in_chans=3, feature_level=-2, freeze=True)
     back = BackboneConfig(**json.loads(json.dumps(dataclasses.asdict(cfg))))
-    assert back == cfg and back.image_size == (64, 80)
+    assert back == cfg and "image_size" not in dataclasses.asdict(cfg)  # the size is the model's, given at build
     with pytest.raises(ValueError, match="in_chans"):
         BackboneConfig(in_chans=0)
     with pytest.raises(ValueError, match="image_size"):
-        BackboneConfig(image_size=(64,))  # type: ignore[arg-type]
+        build_backbone(BackboneConfig(name="test_vit"), image_size=(64,))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="drop_path_rate"):
         BackboneConfig(drop_path_rate=1.5)
 
@@ -184,7 +184,7 @@ def test_vit_levels_pruning_and_prefix_tokens() -> None:
 
 
 def test_vit_image_size_and_dynamic_size() -> None:
-    b = build_backbone(BackboneConfig(name="test_vit", image_size=(64, 80), drop_path_rate=0.1))
+    b = build_backbone(BackboneConfig(name="test_vit", drop_path_rate=0.1), image_size=(64, 80))
     assert b.model.pos_embed.shape[1] == b.num_prefix_tokens + (64 // 16) * (80 // 16)
     assert any(type(m).__name__ == "DropPath" for m in b.modules())
     assert b(_images(1, 1, 32, 48)).shape == (1, b.out_channels, 2, 3)  # other sizes interpolate
@@ -206,7 +206,7 @@ def test_paper_backbones_at_256x320() -> None:
     }
     x = _images(1, 1, 256, 320)
     for name, (channels, reduction) in expected.items():
-        b = build_backbone(BackboneConfig(name=name, image_size=(256, 320))).eval()
+        b = build_backbone(BackboneConfig(name=name), (256, 320)).eval()
         assert (b.out_channels, b.reduction) == (channels, reduction)
         with torch.no_grad():
             assert b(x).shape == (1, channels, 256 // reduction, 320 // reduction)
@@ -215,7 +215,7 @@ def test_paper_backbones_at_256x320() -> None:
 @pytest.mark.large
 @pytest.mark.parametrize("name", LARGE)
 def test_large_backbones(name: str) -> None:
-    b = build_backbone(BackboneConfig(name=name, image_size=(256, 320))).eval()
+    b = build_backbone(BackboneConfig(name=name), (256, 320)).eval()
     with torch.no_grad():
         out = b(_images(1, 1))
     assert out.shape == (1, b.out_channels, 4, 6) and b.reduction == 16

@@ -90,7 +90,7 @@ def test_image_probe_tells_an_image_blind_model_from_one_that_looks():
     cfg = SyntheticConfig(image_size=(64, 96), clip_len=4, stride=4, sequence_length=8, train_sequences=0,
                           test_sequences=2)
     test = SyntheticEgoDataset(cfg, "test")  # 4 clips from 2 sequences
-    model = create_model("epfv2-tiny", num_views=4, image_size=[64, 96], backbone__image_size=[64, 96]).train()
+    model = create_model("epfv2-tiny", num_views=4, image_size=[64, 96]).train()
     with torch.no_grad():  # the heads' last layers start at zero (the template pose for any input): wake them up
         for module in (model.proposal_head, model.refine_head):
             for p in module.parameters():

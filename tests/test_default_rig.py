@@ -25,7 +25,7 @@ def test_create_model_is_equipped_like_load():
     model = create_model("epfv2-tiny")
     assert model.default_rig.camera_names == ("cam0", "cam3")  # the preset's 2 views: the side cameras
     assert model.provenance.source == "create_model" and model.provenance.weights == "random init"
-    four = create_model("epfv2-tiny", num_views=4, image_size=(32, 48), backbone__image_size=(32, 48))
+    four = create_model("epfv2-tiny", num_views=4, image_size=(32, 48))
     assert four.default_rig.num_views == 4 and four.default_rig.cameras[0].width == 48
     assert "num_views" in four.provenance.notes[0]
     assert create_model("epfv2-tiny", num_views=5).default_rig is None  # no camera set of the rig fits

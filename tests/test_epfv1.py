@@ -175,7 +175,7 @@ def test_onnx_export_of_a_rig_mixing_camera_models(tmp_path):
     from epfv2_zoo.geometry.rig import EXAMPLE_RIG_PATH, Rig
 
     torch.manual_seed(0)
-    model = create_model("epfv1-small", num_views=2, image_size=(64, 80), backbone__image_size=(64, 80)).eval()
+    model = create_model("epfv1-small", num_views=2, image_size=(64, 80)).eval()
     rig = Rig.load(EXAMPLE_RIG_PATH).resized(80, 64)
     exported = export_onnx(model, tmp_path / "mixed.onnx", "clip", frames=1, rig=rig)
     assert exported.view_models == ("pinhole", "kannala_brandt")

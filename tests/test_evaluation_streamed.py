@@ -14,7 +14,7 @@ from epfv2_zoo.models.registry import create_model
 @pytest.fixture(scope="module")
 def model_and_sequences():
     torch.manual_seed(0)
-    model = create_model("epfv2-tiny", num_views=4, image_size=[64, 96], backbone__image_size=[64, 96]).train()
+    model = create_model("epfv2-tiny", num_views=4, image_size=[64, 96]).train()
     with torch.no_grad():  # the heads' last layers start at zero (the template pose for any input): wake them up
         for module in (model.proposal_head, model.refine_head):
             for p in module.parameters():

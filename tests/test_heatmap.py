@@ -193,7 +193,7 @@ def test_synthetic_recipe_fast_dev_run(tmp_path):
     recipe = RECIPES / "synthetic_heatmap.yaml"
     rc = main(["fit", "--config", str(recipe), "--trainer.fast_dev_run", "true",
                "--trainer.default_root_dir", str(tmp_path / "run"),
-               "--model.init_args.overrides", '{"image_size": [64, 80], "backbone__image_size": [64, 80]}',
+               "--model.init_args.overrides", '{"image_size": [64, 80]}',
                "--model.init_args.heatmap_size", "[16, 20]", "--model.init_args.head_channels", "16",
                "--data.init_args.config.image_size", "[64, 80]", "--data.init_args.config.sequence_length", "2",
                "--data.init_args.config.train_sequences", "1", "--data.init_args.config.val_sequences", "1",

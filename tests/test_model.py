@@ -13,7 +13,7 @@ from epfv2_zoo.geometry.rotations import axis_angle_to_matrix
 from epfv2_zoo.geometry.transforms import apply_transform, make_transform, yaw_rotation
 from epfv2_zoo.models.config import EPFv2Config
 
-SMALL = dict(image_size=(64, 96), backbone__image_size=(64, 96))
+SMALL = dict(image_size=(64, 96))
 
 
 def looking_down_rig(num_views: int, height: int, width: int, channels: int = 1) -> Rig:

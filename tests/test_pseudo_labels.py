@@ -23,7 +23,7 @@ from epfv2_zoo.train.config import OptimConfig
 from epfv2_zoo.train.data import SyntheticDataModule
 from epfv2_zoo.train.pseudo_label_writer import PseudoLabeler, PseudoLabelWriter, batch_keys
 
-OVERRIDES = {"num_views": 4, "image_size": [64, 80], "backbone__image_size": [64, 80]}
+OVERRIDES = {"num_views": 4, "image_size": [64, 80]}
 CFG = SyntheticConfig(image_size=(64, 80), clip_len=4, stride=4, sequence_length=12, train_sequences=1,
                       val_sequences=1, test_sequences=1, unlabeled_sequences=2, shifted_sequences=0,
                       headset_b_train_sequences=0, headset_b_test_sequences=0)

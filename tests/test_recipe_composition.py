@@ -40,6 +40,8 @@ MOVED = {"epfv2_zoo.train.pseudo_labels.EPFv2OfflineALS": "epfv2_zoo.train.als_o
          "epfv2_zoo.train.pseudo_labels.PseudoLabeler": "epfv2_zoo.train.pseudo_label_writer.PseudoLabeler"}
 #: Arguments removed with the move: the pseudo-label shards hold their clips, so none can be missing.
 REMOVED = {"data.init_args.on_missing"}
+#: The input size is stated once (``image_size``); the older duplicate override, always equal to it, is gone.
+DUPLICATE_SIZE = "model.init_args.overrides.backbone__image_size"
 #: Recipes rewritten after the snapshot, on purpose: {recipe: what it is now} (tests/test_recipes.py runs them).
 REWRITTEN = {"synthetic_mnv4s": "stage 2 of EPFv2 MobileNetV4-S (128x160, limb layers, frozen heatmap encoder)"}
 #: Recipes added after the snapshot with no recipe to be based on.
@@ -82,7 +84,10 @@ def _with_new_data_fields(flat: dict) -> dict:
     """The snapshot's flat config as it reads after the later additions, moves and removals listed above."""
     if "data.init_args.config.image_size" in flat and "data.init_args.config.motion_kinds" not in flat:
         flat = {**flat, **{f"data.init_args.config.{k}": v for k, v in NEW_DATA_FIELDS.items()}}
-    flat = {k: MOVED.get(v, v) if k.endswith("class_path") else v for k, v in flat.items() if k not in REMOVED}
+    if DUPLICATE_SIZE in flat:
+        assert flat[DUPLICATE_SIZE] == flat["model.init_args.overrides.image_size"]
+    flat = {k: MOVED.get(v, v) if k.endswith("class_path") else v for k, v in flat.items()
+            if k not in REMOVED and k != DUPLICATE_SIZE}
     # training-module arguments added after the snapshot, at their defaults: the same run as before
     if "model.init_args.optim.lr" in flat:
         flat.setdefault("model.init_args.optim.fused", False)
@@ -135,6 +140,8 @@ def test_recipes_state_only_what_differs():
                  if ln.strip() and not ln.lstrip().startswith("#")]
         assert len(lines) <= 20, (name, len(lines))
         assert "default_root_dir" not in (RECIPES_DIR / f"{name}.yaml").read_text()
+    for path in RECIPES_DIR.rglob("*.yaml"):  # the input size once: the model's image_size
+        assert "backbone__image_size" not in path.read_text(), path
     merged = load_recipe("synthetic_small")
     assert merged["data"]["init_args"]["config"]["image_size"] == [64, 96]  # the recipe over its base
     assert merged["data"]["init_args"]["config"]["clip_len"] == 8           # from base/synthetic_data

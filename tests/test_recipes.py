@@ -15,7 +15,7 @@ from epfv2_zoo.cli import main
 REPO = Path(__file__).resolve().parents[1]
 RECIPES = sorted(RECIPES_DIR.glob("*.yaml"))
 FIXTURES = REPO / "tests" / "fixtures"
-SIZE = {"image_size": [64, 96], "backbone__image_size": [64, 96]}
+SIZE = {"image_size": [64, 96]}
 
 #: recipe -> (data fixture, extra model overrides, extra CLI args). Recipes with their own tests are not repeated.
 FAST_DEV_RUN = {

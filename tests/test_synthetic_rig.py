@@ -10,9 +10,12 @@ import torch
 
 from epfv2_zoo.data.synthetic import (EGOBODY3M_MOUNT, HEADSET_B_MOUNT, HeadsetMount, default_rig, generate_motion,
                                       get_mount, get_rig, head_from_headset, headset_b_rig, headset_pose)
+from epfv2_zoo.data.synthetic import SyntheticConfig
+from epfv2_zoo.geometry import named_rigs
 from epfv2_zoo.geometry.named_rigs import _FRONT, camera_pose
 from epfv2_zoo.geometry.rig import project_to_views
 from epfv2_zoo.geometry.transforms import apply_transform, check_rigid, invert_transform
+from epfv2_zoo.models import registry
 
 #: Real EgoBody3M sample coverage (fraction of the 26 joints inside the image, depth > 0).
 REAL_COVERAGE = {"cam0": 0.75, "cam1": 0.28, "cam2": 0.31, "cam3": 0.77}
@@ -73,6 +76,16 @@ def test_headset_b_is_a_different_rig():
         get_rig("nope")
     with pytest.raises(ValueError, match="image_size"):
         default_rig((4, 4))
+
+
+def test_one_name_per_rig_and_the_short_names_are_aliases():
+    for alias, name in named_rigs.RIG_ALIASES.items():
+        assert get_rig(name, (64, 80)).name == name and get_rig(alias, (64, 80)) == get_rig(name, (64, 80))
+        assert get_mount(alias) == get_mount(name)
+        assert set(named_rigs.VIEW_PREFERENCE[name]) == set(get_rig(name, (64, 80)).camera_names)
+    assert named_rigs.RIG_NAMES == ("synthetic_egobody3m", "synthetic_headset_b")
+    assert SyntheticConfig().rig == named_rigs.EGOBODY3M_LIKE_RIG  # configs default to the one name
+    assert not hasattr(registry, "VIEW_PREFERENCE")  # rig facts live beside the rigs
 
 
 def test_headset_mounts():

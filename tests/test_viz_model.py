@@ -22,7 +22,7 @@ FRAMES = 3
 @pytest.fixture(scope="module")
 def published(tmp_path_factory) -> Path:
     torch.manual_seed(0)
-    model = create_model("epfv2-tiny", num_views=4, image_size=SIZE, backbone__image_size=SIZE).eval()
+    model = create_model("epfv2-tiny", num_views=4, image_size=SIZE).eval()
     out = tmp_path_factory.mktemp("hub") / "tiny-random"
     publish_model(model, default_rig(SIZE), out, "tiny-random-test", training_data="random weights (test)")
     return out

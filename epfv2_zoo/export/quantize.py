@@ -212,7 +212,7 @@ def synthetic_calibration(model, sequences: int = 4, frames: int | None = None,
                          "(--calibration-data DIR)")
     frames = frames or 2 * model.cfg.decoder.window
     data = SyntheticEgoDataset(single_split_config(split, sequences, frames, tuple(model.cfg.image_size),
-                                                   RIG_NAMES[rig.name], channels=model.cfg.backbone.in_chans), split)
+                                                   rig.name, channels=model.cfg.backbone.in_chans), split)
     views = [data.rig.camera_names.index(name) for name in rig.camera_names]
     for i in range(sequences):
         seq = data.sequence(i)

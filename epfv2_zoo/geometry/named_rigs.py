@@ -16,9 +16,12 @@ inside the image on typical synthetic motion is close to the real sample's (cam0
 cam2 0.31, cam3 0.77; ``tests/test_synthetic_rig.py`` measures and prints it). ``headset_b_rig`` is a
 3-camera Kannala-Brandt headset with other placements, for fine-tuning to a new device.
 
-Rigs are named two ways: by the short synthetic-data name (``"default"``, ``"headset-b"``; :func:`get_rig`) and by
-the ``Rig.name`` they carry (``"synthetic_egobody3m"``, ``"synthetic_headset_b"``; :func:`rig_by_name`), which is
-what ``rig.json`` files and weight records store.
+One name per rig: the ``Rig.name`` it carries (``"synthetic_egobody3m"``, ``"synthetic_headset_b"``), which
+``rig.json`` files and weight records store. The short names ``"default"`` and ``"headset-b"`` are aliases only
+(:data:`RIG_ALIASES`), accepted where a rig is named in a command-line flag or a config (``rig: default``).
+
+Rig facts live here too: :data:`EGOBODY3M_LIKE_RIG` (the presets' default rig) and :data:`VIEW_PREFERENCE` (which
+cameras a model with fewer views keeps).
 """
 
 from __future__ import annotations
@@ -128,20 +131,28 @@ def headset_b_rig(image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE, channels: in
     return Rig(name="synthetic_headset_b", cameras=cams, channels=channels)
 
 
-_BUILDERS = {"default": default_rig, "headset-b": headset_b_rig}
-#: ``Rig.name`` -> short name of the same rig.
-RIG_NAMES = {"synthetic_egobody3m": "default", "synthetic_headset_b": "headset-b"}
+EGOBODY3M_LIKE_RIG = "synthetic_egobody3m"
+HEADSET_B_RIG = "synthetic_headset_b"
+_BUILDERS = {EGOBODY3M_LIKE_RIG: default_rig, HEADSET_B_RIG: headset_b_rig}
+#: Short alias -> the rig's one name (for flags and configs; module docstring).
+RIG_ALIASES = {"default": EGOBODY3M_LIKE_RIG, "headset-b": HEADSET_B_RIG}
+#: The rigs' names (``Rig.name``).
+RIG_NAMES = tuple(_BUILDERS)
+#: Which cameras a model with fewer views than the rig keeps, best first (the side cameras see most of the body).
+VIEW_PREFERENCE: dict[str, tuple[str, ...]] = {
+    EGOBODY3M_LIKE_RIG: ("cam0", "cam3", "cam1", "cam2"),
+    HEADSET_B_RIG: ("left", "right", "centre"),
+}
+
+
+def rig_name(name: str) -> str:
+    """The one name of the rig ``name`` (its ``Rig.name``, or an alias of :data:`RIG_ALIASES`)."""
+    name = RIG_ALIASES.get(name, name)
+    if name not in _BUILDERS:
+        raise ValueError(f"unknown synthetic rig {name!r}; known: {sorted(_BUILDERS)} (aliases: {sorted(RIG_ALIASES)})")
+    return name
 
 
 def get_rig(name: str, image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE, channels: int = 1) -> Rig:
-    """A synthetic rig by short name: ``"default"`` or ``"headset-b"``."""
-    if name not in _BUILDERS:
-        raise ValueError(f"unknown synthetic rig {name!r}; known: {sorted(_BUILDERS)}")
-    return _BUILDERS[name](image_size, channels)
-
-
-def rig_by_name(rig_name: str, image_size: tuple[int, int], channels: int = 1) -> Rig:
-    """A named rig by its ``Rig.name`` (``"synthetic_egobody3m"`` / ``"synthetic_headset_b"``) at ``image_size``."""
-    if rig_name not in RIG_NAMES:
-        raise ValueError(f"unknown named rig {rig_name!r}; known: {sorted(RIG_NAMES)}")
-    return get_rig(RIG_NAMES[rig_name], image_size, channels)
+    """A named rig (``"synthetic_egobody3m"``, ``"synthetic_headset_b"`` or an alias) at ``image_size = (H, W)`` px."""
+    return _BUILDERS[rig_name(name)](image_size, channels)

@@ -47,7 +47,7 @@ def _build_epfv2(cfg: EPFv2Config) -> EPFv2:
         raise ValueError("each decoder stage needs at least one layer")
     skeleton = get_skeleton(cfg.skeleton)
     d = cfg.decoder
-    backbone = build_backbone(cfg.backbone)
+    backbone = build_backbone(cfg.backbone, cfg.image_size)
     return EPFv2(
         cfg,
         skeleton=skeleton,

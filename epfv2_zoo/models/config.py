@@ -3,6 +3,10 @@
 A config is data: it round-trips through JSON (``config.json`` on the Hub) and YAML (recipes) without loss
 (:meth:`EPFv2Config.to_dict` / :meth:`EPFv2Config.from_dict`), and unknown keys are an error, never ignored.
 Where the paper is silent the choice is a field here, with the reason in its comment.
+
+The input size is stated once, as ``EPFv2Config.image_size``; the backbone takes it at build time. Files written
+before that (``config.json`` of published weights, checkpoints) also carry ``backbone.image_size``: it is accepted
+when it equals ``image_size`` and an error otherwise (:func:`legacy_backbone_size`).
 """
 
 from __future__ import annotations
@@ -145,7 +149,7 @@ class EPFv2Config:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "EPFv2Config":
-        return _from_dict(cls, data, path="config")
+        return _from_dict(cls, legacy_backbone_size(data), path="config")
 
     def to_json(self, path: str | Path | None = None) -> str:
         text = json.dumps(self.to_dict(), indent=2, sort_keys=True)
@@ -158,6 +162,26 @@ class EPFv2Config:
         p = Path(path_or_text)
         text = p.read_text() if p.suffix == ".json" or p.exists() else str(path_or_text)
         return cls.from_dict(json.loads(text))
+
+
+def legacy_backbone_size(data: Any) -> Any:
+    """``data`` (a config mapping) without the older duplicate ``backbone.image_size``, checked against the one size.
+
+    Raises:
+        ValueError: when ``backbone.image_size`` differs from ``image_size`` (absent: the default ``(256, 320)``).
+    """
+    backbone = data.get("backbone") if isinstance(data, dict) else None
+    if not isinstance(backbone, dict) or "image_size" not in backbone:
+        return data
+    old, size = _listed(backbone["image_size"]), _listed(data.get("image_size", EPFv2Config.image_size))
+    if old is not None and old != size:  # None: the older field's default, "the model's size"
+        raise ValueError(f"config: backbone.image_size {old} disagrees with image_size {size}; the input "
+                         "size is stated once, as image_size (backbone.image_size is its older duplicate: remove it)")
+    return {**data, "backbone": {k: v for k, v in backbone.items() if k != "image_size"}}
+
+
+def _listed(value: Any) -> Any:
+    return list(value) if isinstance(value, (list, tuple)) else value
 
 
 def _to_jsonable(value: Any) -> Any:

@@ -9,37 +9,36 @@ Every preset declares its default rig (``register_model(name, rig=...)``): a nam
 :mod:`epfv2_zoo.geometry.named_rigs` at the preset's input size and channel count. ``create_model`` attaches it as
 ``model.default_rig`` (with ``model.provenance``), as :func:`epfv2_zoo.load` attaches a weight's ``rig.json``, so
 ``model.stream()`` and ONNX export work the same on either. A preset with fewer views than its rig keeps the cameras
-of :data:`VIEW_PREFERENCE` in rig order (``epfv2-tiny``'s 2 views are the side cameras ``cam0`` and ``cam3``).
+of :data:`epfv2_zoo.geometry.named_rigs.VIEW_PREFERENCE` in rig order (``epfv2-tiny``'s 2 views are the side cameras
+``cam0`` and ``cam3``).
 
 Overrides address nested fields with a double underscore: ``create_model("epfv2-r18", decoder__temporal=False,
-heads__refine="kpt", image_size=(128, 160))``. Unknown names raise ``ValueError``.
+heads__refine="kpt", image_size=(128, 160))``. Unknown names raise ``ValueError``. The input size is the one field
+``image_size`` (every backbone, ViTs included, is built for it); the older ``backbone__image_size`` override still sets
+it, with a deprecation warning, until the next release.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import warnings
 from collections.abc import Callable
 from typing import Any
 
+from epfv2_zoo.geometry import named_rigs
 from epfv2_zoo.models.backbones import BackboneConfig
 from epfv2_zoo.models.config import (DecoderConfig, EPFv1Config, EPFv2Config, HeadConfig, LSTMConfig,
                                      QueryConfig, _coerce)
 
 _REGISTRY: dict[str, Callable[[], EPFv2Config]] = {}
-#: Preset name -> ``Rig.name`` of its default rig (:func:`epfv2_zoo.geometry.named_rigs.rig_by_name`).
+#: Preset name -> ``Rig.name`` of its default rig (:func:`epfv2_zoo.geometry.named_rigs.get_rig`).
 _DEFAULT_RIGS: dict[str, str] = {}
 #: Preset name -> the tag of the weights its bare name means (``epfv2-small`` -> ``epfv2-small.synth``).
 _DEFAULT_TAGS: dict[str, str] = {}
-#: Which cameras a model with fewer views than its rig keeps, best first (the side cameras see most of the body).
-VIEW_PREFERENCE: dict[str, tuple[str, ...]] = {
-    "synthetic_egobody3m": ("cam0", "cam3", "cam1", "cam2"),
-    "synthetic_headset_b": ("left", "right", "centre"),
-}
-EGOBODY3M_LIKE_RIG = "synthetic_egobody3m"
 
 
-def register_model(name: str, rig: str = EGOBODY3M_LIKE_RIG, default_tag: str = "synth"
+def register_model(name: str, rig: str = named_rigs.EGOBODY3M_LIKE_RIG, default_tag: str = "synth"
                    ) -> Callable[[Callable[[], EPFv2Config]], Callable[[], EPFv2Config]]:
     """Register a preset with its default rig and default weight tag (``synth``: trained on the synthetic rig)."""
     def deco(fn: Callable[[], EPFv2Config]) -> Callable[[], EPFv2Config]:
@@ -69,17 +68,14 @@ def default_weights(name: str) -> str:
 
 def preset_rig(cfg: EPFv2Config, rig_name: str):
     """The named rig ``rig_name`` at ``cfg``'s input size and channels, with ``cfg.num_views`` of its cameras
-    (:data:`VIEW_PREFERENCE`); None when the rig has fewer cameras than the model takes views."""
-    from dataclasses import replace
-
-    from epfv2_zoo.geometry.named_rigs import rig_by_name
-
-    rig = rig_by_name(rig_name, tuple(cfg.image_size), cfg.backbone.in_chans)
+    (:data:`~epfv2_zoo.geometry.named_rigs.VIEW_PREFERENCE`); None when the rig has fewer cameras than the model takes
+    views."""
+    rig = named_rigs.get_rig(rig_name, tuple(cfg.image_size), cfg.backbone.in_chans)
     if cfg.num_views > rig.num_views:
         return None
     if cfg.num_views < rig.num_views:
-        keep = set(VIEW_PREFERENCE[rig_name][:cfg.num_views])
-        rig = replace(rig, cameras=tuple(c for c in rig.cameras if c.name in keep))
+        keep = set(named_rigs.VIEW_PREFERENCE[rig.name][:cfg.num_views])
+        rig = dataclasses.replace(rig, cameras=tuple(c for c in rig.cameras if c.name in keep))
     return rig
 
 
@@ -98,7 +94,26 @@ def get_config(name: str, **overrides: Any) -> EPFv2Config:
     """The config registered as ``name`` with ``overrides`` applied (see the module docstring)."""
     if name not in _REGISTRY:
         raise unknown_name_error(name, list_models())
-    return apply_overrides(_REGISTRY[name](), overrides)
+    return apply_overrides(_REGISTRY[name](), legacy_size_override(overrides))
+
+
+def legacy_size_override(overrides: dict[str, Any]) -> dict[str, Any]:
+    """``overrides`` with the deprecated ``backbone__image_size`` turned into ``image_size`` (one warning line).
+
+    Raises:
+        ValueError: when both are given and differ.
+    """
+    if "backbone__image_size" not in overrides:
+        return overrides
+    out = dict(overrides)
+    size = out.pop("backbone__image_size")
+    warnings.warn("the override backbone__image_size is deprecated (removed in the next release): set image_size, "
+                  "the model's one input size", FutureWarning, stacklevel=3)
+    if "image_size" in out and list(out["image_size"]) != list(size):
+        raise ValueError(f"overrides image_size={list(out['image_size'])} and backbone__image_size={list(size)} "
+                         "disagree; set image_size only")
+    out["image_size"] = size
+    return out
 
 
 def apply_overrides(cfg: Any, overrides: dict[str, Any]) -> Any:
@@ -151,7 +166,7 @@ def create_model(name: str, pretrained_backbone: bool = False, **overrides: Any)
 def _egobody3m(name: str, backbone: str, feature_level: int = -1, dim: int = 128) -> EPFv2Config:
     return EPFv2Config(
         name=name,
-        backbone=BackboneConfig(name=backbone, in_chans=1, feature_level=feature_level, image_size=(256, 320)),
+        backbone=BackboneConfig(name=backbone, in_chans=1, feature_level=feature_level),
         query=QueryConfig(kind="headset"),
         decoder=DecoderConfig(dim=dim, num_heads=8, ffn_dim=4 * dim, proposal_layers=1, refine_layers=1, window=16),
         heads=HeadConfig(refine="param", uncertainty=True),
@@ -191,7 +206,7 @@ def _dinov3_l() -> EPFv2Config:
     return _egobody3m("epfv2-dinov3-l", "vit_large_patch16_dinov3")
 
 
-@register_model("epfv2-r18-sf", rig=EGOBODY3M_LIKE_RIG, default_tag="ego4view")
+@register_model("epfv2-r18-sf", rig=named_rigs.EGOBODY3M_LIKE_RIG, default_tag="ego4view")
 def _r18_sf() -> EPFv2Config:
     """Ego4View-Syn single-frame variant (supplementary): 16 joints, 4 RGB views, image query, 1 + 2 layers.
 
@@ -199,7 +214,7 @@ def _r18_sf() -> EPFv2Config:
     rig comes from the dataset's OCamCalib files (``epfv2_zoo.data.ego4view``) and is passed to ``stream(rig)``."""
     return EPFv2Config(
         name="epfv2-r18-sf",
-        backbone=BackboneConfig(name="resnet18", in_chans=3, feature_level=-1, image_size=(256, 256)),
+        backbone=BackboneConfig(name="resnet18", in_chans=3, feature_level=-1),
         query=QueryConfig(kind="image"),
         decoder=DecoderConfig(dim=128, num_heads=8, ffn_dim=512, proposal_layers=1, refine_layers=2, temporal=False,
                               window=1),
@@ -215,7 +230,7 @@ def _tiny() -> EPFv2Config:
     """A tiny preset for tests and CPU smoke runs: timm's test_resnet, 2 views of 64x80, C = 32, window 4."""
     return EPFv2Config(
         name="epfv2-tiny",
-        backbone=BackboneConfig(name="test_resnet", in_chans=1, feature_level=-2, image_size=(64, 80)),
+        backbone=BackboneConfig(name="test_resnet", in_chans=1, feature_level=-2),
         query=QueryConfig(kind="headset", hidden_dim=64),
         decoder=DecoderConfig(dim=32, num_heads=4, ffn_dim=64, proposal_layers=1, refine_layers=1, window=4,
                               projection_hidden_dim=64),
@@ -234,7 +249,6 @@ def _small() -> EPFv2Config:
     (``epfv2_zoo.load("epfv2-small.synth")``) are this architecture, trained in two stages (heatmap pre-training of the
     backbone, then the decoder with the backbone frozen: recipes ``synthetic_heatmap`` and ``synthetic_small``)."""
     return dataclasses.replace(_tiny(), name="epfv2-small", num_views=4, image_size=(64, 96), max_frames=512,
-                               backbone=dataclasses.replace(_tiny().backbone, image_size=(64, 96)),
                                decoder=dataclasses.replace(_tiny().decoder, window=8))
 
 

@@ -176,7 +176,7 @@ class HeatmapPretrain(FusedAwareClipping, L.LightningModule):
         j = len(self.joints) if self.joints is not None else num_joints
         self.optim_cfg = optim or OptimConfig()
         self.recipe = recipe
-        self.backbone = build_backbone(self.backbone_config)
+        self.backbone = build_backbone(self.backbone_config, self.image_size)
         stride = self.image_size[0] / self.heatmap_size[0]
         self.head = HeatmapHead(self.backbone.out_channels, j, self.backbone.reduction, stride, head_channels)
         self.pixel_map = heatmap_pixel_map(self.image_size, self.heatmap_size)

@@ -43,7 +43,7 @@ from epfv2_zoo.data.synthetic.headset import headset_pose
 from epfv2_zoo.data.synthetic.mocap import find_motion_files, motion_library
 from epfv2_zoo.data.synthetic.motion import ACTIVITIES, Motion, all_kinds, generate_motion
 from epfv2_zoo.data.synthetic.motion_layers import LayerConfig
-from epfv2_zoo.data.synthetic.rigs import get_mount, get_rig
+from epfv2_zoo.data.synthetic.rigs import EGOBODY3M_LIKE_RIG, HEADSET_B_RIG, get_mount, get_rig
 from epfv2_zoo.data.synthetic.scene import get_style, sample_scene
 from epfv2_zoo.data.synthetic.sequence import render_motion
 from epfv2_zoo.data.synthetic.subject import Subject, sample_subject
@@ -69,7 +69,8 @@ class SyntheticConfig:
         stride: frames between consecutive clip starts.
         sequence_length: frames per rendered sequence (>= clip_len).
         train_sequences ... headset_b_val_sequences: sequences per split.
-        rig: ``"default"`` (EgoBody3M-like, 4 views) or ``"headset-b"`` (3 views) for the non-headset-B splits.
+        rig: ``"synthetic_egobody3m"`` (EgoBody3M-like, 4 views) or ``"synthetic_headset_b"`` (3 views) for the
+            non-headset-B splits; the aliases ``"default"`` / ``"headset-b"`` name the same rigs.
         motion_kinds: the procedural motion repertoire: ``"classic"`` (the ten :data:`~epfv2_zoo.data.synthetic.motion.
             ACTIVITIES`, the default and what the bundled weights saw), ``"wide"`` (every kind of
             :func:`~epfv2_zoo.data.synthetic.motion.all_kinds`), or a comma-separated list of kinds.
@@ -81,8 +82,8 @@ class SyntheticConfig:
         motion_ratio: the fraction of ``motion_splits`` sequences whose motion comes from ``motion_dir``.
         motion_splits: the splits that take motion from ``motion_dir``.
         amc_fps: the frame rate of the folder's AMC files (they do not store one; CMU: 120).
-        headset_b_mount: how headset B is worn in its splits: ``"headset-b"`` (its own mount, the default) or
-            ``"default"`` (worn like the default headset: only the cameras differ).
+        headset_b_mount: how headset B is worn in its splits: ``"synthetic_headset_b"`` (its own mount, the default)
+            or ``"synthetic_egobody3m"`` (worn like the default headset: only the cameras differ); aliases as ``rig``.
         domain: ``"default"`` or ``"shifted"`` appearance for the non-shifted splits.
         channels: 1 (monochrome) or 3 (RGB).
         seed: master seed.
@@ -102,8 +103,8 @@ class SyntheticConfig:
     headset_b_test_sequences: int = 2
     headset_b_val_sequences: int = 0
     held_out_sequences: int = 0
-    rig: str = "default"
-    headset_b_mount: str = "headset-b"
+    rig: str = EGOBODY3M_LIKE_RIG
+    headset_b_mount: str = HEADSET_B_RIG
     domain: str = "default"
     channels: int = 1
     seed: int = 0
@@ -169,7 +170,7 @@ class SyntheticConfig:
         return int(getattr(self, f"{split}_sequences"))
 
     def rig_name(self, split: str) -> str:
-        return "headset-b" if split.startswith("headset_b") else self.rig
+        return HEADSET_B_RIG if split.startswith("headset_b") else self.rig
 
     def mount_name(self, split: str) -> str:
         """The :func:`~epfv2_zoo.data.synthetic.rigs.get_mount` name of the headset worn in ``split``."""
@@ -179,8 +180,9 @@ class SyntheticConfig:
         return "shifted" if split == "shifted" else self.domain
 
 
-def single_split_config(split: str, sequences: int, frames: int, image_size: tuple[int, int], rig: str = "default",
-                        seed: int = 0, channels: int = 1, cache: bool = False) -> SyntheticConfig:
+def single_split_config(split: str, sequences: int, frames: int, image_size: tuple[int, int],
+                        rig: str = EGOBODY3M_LIKE_RIG, seed: int = 0, channels: int = 1,
+                        cache: bool = False) -> SyntheticConfig:
     """A :class:`SyntheticConfig` with ``sequences`` sequences of ``frames`` frames in ``split`` and none in the other
     splits; one clip per sequence (``clip_len = stride = frames``)."""
     _check_split(split)

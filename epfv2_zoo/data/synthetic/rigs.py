@@ -9,10 +9,13 @@ from __future__ import annotations
 
 from epfv2_zoo.data.synthetic.headset import EGOBODY3M_MOUNT, HeadsetMount
 from epfv2_zoo.geometry.named_rigs import (  # noqa: F401  (re-exported: the synthetic data's rigs)
+    EGOBODY3M_LIKE_RIG,
+    HEADSET_B_RIG,
     PAPER_IMAGE_SIZE,
     default_rig,
     get_rig,
     headset_b_rig,
+    rig_name,
 )
 
 #: How headset B sits on the head: its origin 2 cm lower and 2.5 cm further forward than the default headset's
@@ -20,13 +23,11 @@ from epfv2_zoo.geometry.named_rigs import (  # noqa: F401  (re-exported: the syn
 #: on the default headset sees a constant shift and tilt of the body in the headset frame until it is fine-tuned.
 HEADSET_B_MOUNT = HeadsetMount(offset_in_head=(0.0, 0.06, 0.09), pitch_deg=8.0)
 
-_MOUNTS = {"default": EGOBODY3M_MOUNT, "headset-b": HEADSET_B_MOUNT}
+_MOUNTS = {EGOBODY3M_LIKE_RIG: EGOBODY3M_MOUNT, HEADSET_B_RIG: HEADSET_B_MOUNT}
 
 
 def get_mount(name: str) -> HeadsetMount:
-    """How the synthetic rig ``name`` (``"default"`` or ``"headset-b"``) sits on the head."""
-    if name not in _MOUNTS:
-        raise ValueError(f"unknown synthetic rig {name!r}; known: {sorted(_MOUNTS)}")
-    return _MOUNTS[name]
+    """How the synthetic rig ``name`` (its ``Rig.name`` or an alias, :func:`rig_name`) sits on the head."""
+    return _MOUNTS[rig_name(name)]
 
 

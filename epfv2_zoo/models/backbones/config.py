@@ -1,7 +1,8 @@
 """Typed configuration of an image encoder (backbone).
 
 A :class:`BackboneConfig` is data: it round-trips through JSON / YAML (``dataclasses.asdict`` and
-``BackboneConfig(**d)``; a JSON list for ``image_size`` is turned back into a tuple).
+``BackboneConfig(**d)``). The input size is not part of it: it is the model's (``EPFv2Config.image_size``), handed
+to :func:`~epfv2_zoo.models.backbones.build_backbone` at build time, so it is stated once.
 """
 
 from __future__ import annotations
@@ -19,8 +20,6 @@ class BackboneConfig:
         in_chans: input channels; 1 for monochrome headset cameras, 3 for RGB (Ego4View).
         feature_level: index into the backbone's ``feature_info`` levels (CNN stages, ViT blocks);
             negative indices count from the end, -1 = last level.
-        image_size: ``(H, W)`` in pixels of the images the model will see. ViTs use it as their
-            reference grid (absolute position embeddings are sized for it); CNNs ignore it.
         drop_path_rate: stochastic depth rate passed to timm.
         freeze: keep all backbone weights fixed (``requires_grad=False``) and the module in eval mode
             (BatchNorm statistics frozen) even when the parent model is put in training mode.
@@ -30,7 +29,6 @@ class BackboneConfig:
     pretrained: bool = False
     in_chans: int = 1
     feature_level: int = -1
-    image_size: tuple[int, int] | None = None
     drop_path_rate: float = 0.0
     freeze: bool = False
 
@@ -39,12 +37,5 @@ class BackboneConfig:
             raise ValueError(f"BackboneConfig.in_chans must be a positive int, got {self.in_chans!r}")
         if not isinstance(self.feature_level, int):
             raise ValueError(f"BackboneConfig.feature_level must be an int, got {self.feature_level!r}")
-        if self.image_size is not None:
-            size = tuple(self.image_size)
-            if len(size) != 2 or not all(isinstance(s, int) and s > 0 for s in size):
-                raise ValueError(
-                    f"BackboneConfig.image_size must be (H, W) with positive ints, got {self.image_size!r}"
-                )
-            self.image_size = (int(size[0]), int(size[1]))
         if not 0.0 <= float(self.drop_path_rate) < 1.0:
             raise ValueError(f"BackboneConfig.drop_path_rate must be in [0, 1), got {self.drop_path_rate!r}")

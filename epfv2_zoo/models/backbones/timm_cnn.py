@@ -18,7 +18,8 @@ class TimmCNNBackbone(Backbone):
     and no parameter is left without a gradient (which DDP would otherwise need ``find_unused_parameters`` for).
     """
 
-    def __init__(self, spec: BackboneSpec, config: BackboneConfig) -> None:
+    def __init__(self, spec: BackboneSpec, config: BackboneConfig, image_size: tuple[int, int] | None = None) -> None:
+        del image_size  # a CNN works at any size; taken so that every backbone builder has one signature
         try:
             model = timm.create_model(
                 spec.timm_id,  # "<arch>.<tag>" selects the pretrained weights and their config

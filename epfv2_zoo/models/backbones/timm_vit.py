@@ -4,7 +4,7 @@ The prefix tokens (class and register tokens, ``num_prefix_tokens`` of them) are
 LayerNorm is applied to the chosen block's tokens (as DINOv2/v3 do for dense features). Blocks after the
 chosen one and the classifier head are pruned. The model runs with ``dynamic_img_size=True``, so any
 ``H, W`` that are multiples of the patch size work (DINOv3 uses RoPE; ViTs with absolute position
-embeddings interpolate them from ``config.image_size``).
+embeddings interpolate them from the build-time ``image_size``, the model's input size).
 """
 
 from __future__ import annotations
@@ -18,10 +18,14 @@ from epfv2_zoo.models.backbones.registry import BackboneSpec
 
 
 class TimmViTBackbone(Backbone):
-    """A timm ViT whose ``feature_info`` levels are its blocks; returns ``(N, C, H/patch, W/patch)``."""
+    """A timm ViT whose ``feature_info`` levels are its blocks; returns ``(N, C, H/patch, W/patch)``.
 
-    def __init__(self, spec: BackboneSpec, config: BackboneConfig) -> None:
-        kwargs = {"img_size": config.image_size} if config.image_size is not None else {}
+    ``image_size = (H, W)`` px sizes the patch grid (``model.patch_embed.grid_size``) and the position embeddings
+    (absolute or RoPE) of the reference input; None keeps timm's default.
+    """
+
+    def __init__(self, spec: BackboneSpec, config: BackboneConfig, image_size: tuple[int, int] | None = None) -> None:
+        kwargs = {"img_size": image_size} if image_size is not None else {}
         model = timm.create_model(
             spec.timm_id,  # "<arch>.<tag>" selects the pretrained weights and their config
             pretrained=config.pretrained,

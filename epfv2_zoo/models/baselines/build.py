@@ -46,7 +46,7 @@ def build_epfv1(cfg: EPFv2Config) -> EPFv1:
              "query__identity_dim=0")
     opts, d, skeleton = cfg.epfv1, cfg.decoder, get_skeleton(cfg.skeleton)
     j = skeleton.num_joints
-    backbone = build_backbone(cfg.backbone)
+    backbone = build_backbone(cfg.backbone, cfg.image_size)
     return EPFv1(
         cfg, skeleton=skeleton, backbone=backbone, projection=FeatureProjection(backbone.out_channels, d.dim),
         proposal_mlp=MLP(cfg.num_views * d.dim, opts.proposal_hidden_dim, j * 3, num_layers=opts.proposal_layers),
@@ -74,7 +74,7 @@ def build_egobody3m_lstm(cfg: EPFv2Config) -> EgoBody3MLSTM:
     _require(cfg.epfv1 is None, cfg, "the epfv1 section belongs to architecture 'epfv1'; remove it")
     _require(cfg.decoder.refine_layers == 0, cfg, "has no transformer layers (an LSTM); set decoder__refine_layers=0")
     opts, dim, skeleton = cfg.lstm, cfg.decoder.dim, get_skeleton(cfg.skeleton)
-    backbone = build_backbone(cfg.backbone)
+    backbone = build_backbone(cfg.backbone, cfg.image_size)
     h, w = (s // backbone.reduction for s in cfg.image_size)
     query = PoseQuery(cfg.query, dim, cfg.num_views)
     lstm = nn.LSTM(cfg.num_views * opts.latent_dim + dim, opts.hidden_dim, num_layers=opts.num_layers,
