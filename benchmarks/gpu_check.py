@@ -77,7 +77,7 @@ def stream_latency(name: str, device: str, variants: tuple[str, ...], views: int
 
     cfg = get_config(name)
     overrides = {} if (views, (height, width)) == (cfg.num_views, tuple(cfg.image_size)) else \
-        {"num_views": views, "image_size": (height, width), "backbone__image_size": (height, width)}
+        {"num_views": views, "image_size": (height, width)}
     model = create_model(name, **overrides).eval().to(device)
     rig = default_export_rig(views, height, width, model.cfg.backbone.in_chans)
     window = model.cfg.decoder.window

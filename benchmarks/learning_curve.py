@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> None:
                                  EGOBODY3M_SKELETON, units="cm")
     print(f"mean-pose baseline: validation MPJPE {baseline['mpjpe']:.2f} cm", flush=True)
     L.seed_everything(0, verbose=False)
-    overrides = {"image_size": [h, w], "backbone__image_size": [h, w], "decoder__window": clip,
+    overrides = {"image_size": [h, w], "decoder__window": clip,
                  **_parse_set(args.set)}
     module = EPFv2Supervised(arch=args.arch, overrides=overrides, metric_units="cm",
                              optim=OptimConfig(lr=args.lr, warmup_steps=10))

@@ -71,7 +71,7 @@ def build_model(name: str, views: int | None = None, height: int | None = None, 
     if views != cfg.num_views:
         overrides["num_views"] = views
     if size != tuple(cfg.image_size):
-        overrides.update(image_size=size, backbone__image_size=size)
+        overrides.update(image_size=size)
     return create_model(name, **overrides).eval(), views, size
 
 

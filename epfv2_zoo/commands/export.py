@@ -68,7 +68,7 @@ def _overrides(args: argparse.Namespace) -> dict:
         out["num_views"] = args.views
     size = image_size(args, cfg.image_size)
     if size != tuple(cfg.image_size):
-        out.update(image_size=size, backbone__image_size=size)
+        out.update(image_size=size)
     return out
 
 

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     overrides = {}
     if args.image_size:
         size = image_size(args, get_config(args.model).image_size)
-        overrides = {"image_size": size, "backbone__image_size": size}
+        overrides = {"image_size": size}
     model = create_model(args.model, **overrides)
     print(summarize(model, flops=not args.no_flops))
     if model.cfg.architecture in ("epfv2", "epfv1"):

@@ -60,7 +60,7 @@ def _check_size(model: EPFv2, views: int | None, height: int | None, width: int 
     if (v, h, w) != (cfg.num_views, *cfg.image_size):
         raise ValueError(f"model {cfg.name!r} takes {cfg.num_views} views of (H, W) = {tuple(cfg.image_size)}, "
                          f"asked to export {v} views of {(h, w)}; build the model for that input "
-                         "(create_model(name, num_views=..., image_size=..., backbone__image_size=...))")
+                         "(create_model(name, num_views=..., image_size=...))")
     return v, h, w
 
 

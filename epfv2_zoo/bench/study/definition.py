@@ -147,7 +147,7 @@ class Budget:
     def base_overrides(self) -> dict[str, Any]:
         """Overrides every variant starts from: input size and the full model's window."""
         h, w = self.image_size
-        return {"image_size": [h, w], "backbone__image_size": [h, w], "decoder__window": self.clip_len,
+        return {"image_size": [h, w], "decoder__window": self.clip_len,
                 **dict(self.extra_overrides)}
 
 
