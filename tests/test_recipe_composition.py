@@ -17,12 +17,16 @@ import pytest
 import yaml
 
 from epfv2_zoo.cli import main
+from epfv2_zoo.geometry.named_rigs import RIG_ALIASES
 from epfv2_zoo.recipes import RECIPES_DIR, list_recipes, load_recipe, recipe_layers
 
 BEFORE = json.loads((Path(__file__).parent / "fixtures" / "recipes_effective_before_composition.json").read_text())
 #: Lightning's defaults, now stated by the base files: the same run.
 MADE_EXPLICIT = {"trainer.logger": (None, True), "trainer.log_every_n_steps": (None, 50),
-                 "trainer.precision": (None, "32-true")}
+                 "trainer.precision": (None, "32-true"),
+                 # the default mount is named by its rig's one name now (the short name stays an alias)
+                 "data.init_args.config.headset_b_mount": ("headset-b", RIG_ALIASES["headset-b"]),
+                 "data.init_args.config.rig": ("default", RIG_ALIASES["default"])}
 CALLBACKS = ["epfv2_zoo.train.callbacks.LearningRate", "epfv2_zoo.train.callbacks.Throughput",
              "epfv2_zoo.train.callbacks.ValidationFigure", "epfv2_zoo.train.callbacks.BestCheckpoint",
              "epfv2_zoo.train.callbacks.RunCheckpoint"]
