@@ -18,9 +18,11 @@ $(BIN)/epfv2: pyproject.toml
 
 install: $(BIN)/epfv2
 
-# Offline, CPU-only, deterministic. Exit code 5 (no tests collected) is not a failure of the suite.
+# Offline, CPU-only, deterministic; one pytest-xdist worker per core, each with one torch thread (the tests' tensors
+# are small, so processes use the cores better than intra-op threads). Exit code 5 (no tests collected) is not a
+# failure of the suite.
 test: install
-	HF_HUB_OFFLINE=1 CUDA_VISIBLE_DEVICES= $(BIN)/python -m pytest -q tests; rc=$$?; \
+	HF_HUB_OFFLINE=1 CUDA_VISIBLE_DEVICES= OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n auto tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "no tests ran"; exit 0; fi; exit $$rc
 
 demo: install
