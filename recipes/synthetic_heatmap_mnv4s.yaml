@@ -7,7 +7,7 @@
 base:                              # merged first (epfv2_zoo/recipes/__init__.py)
   - base/trainer_cpu
 trainer:
-  max_steps: 2000                  # optimiser steps
+  max_steps: 2000                  # optimiser steps (0.85 s a step on 2 cores alone; 8.21 px: docs/results/weights.md)
   max_time: "00:01:50:00"          # hard wall-clock bound (dd:hh:mm:ss); resume with --ckpt_path last
   val_check_interval: 500          # validate every N training steps
 model:

@@ -5,9 +5,9 @@
 # of 16, limb layers in the motion (arms and legs the headset trajectory does not announce, so the images are needed).
 #   epfv2 fit      --config synthetic_heatmap_mnv4s
 #   epfv2 fit      --config synthetic_mnv4s
-#   epfv2 evaluate runs/synthetic_mnv4s/checkpoints/last.ckpt
-# Measured (docs/results/weights.md): after 1200 steps the model is still at the mean pose's level; more steps are the
-# next measurement, so no weights ship under epfv2-mnv4s yet.
+#   epfv2 evaluate --model runs/synthetic_mnv4s/checkpoints/last.ckpt
+# Measured (docs/results/weights.md): 11.90 cm on the test split (0.60 of the mean pose), legs from the images, wrists
+# not (no better than the mean pose), so no weights ship under epfv2-mnv4s yet.
 base:                              # merged first (epfv2_zoo/recipes/__init__.py)
   - base/trainer_cpu
   - base/epfv2_supervised
