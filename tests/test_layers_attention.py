@@ -115,15 +115,16 @@ def test_cross_attention_parameter_table_exact():
     assert n_params(MultiViewCrossAttention(dim=128, num_heads=4, num_views=2)) == 82688
 
 
-def _reference_cross_attention(m: MultiViewCrossAttention, query, condition, features, pos, pad=None):
-    """Eq. 7 written out per view and per head with an explicit softmax."""
+def _reference_cross_attention(m: MultiViewCrossAttention, query, condition, features, pos, pad=None,
+                               value_position=False):
+    """Eq. 7 written out per view and per head with an explicit softmax (``value_position``: Psi on the values too)."""
     n, v, length, c = features.shape
     h, dh = m.num_heads, m.head_dim
     outs = []
     for vi in range(v):
         q = m.q_proj(query + condition[:, vi]).reshape(n, h, dh)
         k = m.k_proj(features[:, vi] + pos).reshape(n, length, h, dh)
-        val = m.v_proj(features[:, vi]).reshape(n, length, h, dh)
+        val = m.v_proj(features[:, vi] + (pos if value_position else 0)).reshape(n, length, h, dh)
         logits = torch.einsum("nhd,nlhd->nhl", q, k) / math.sqrt(dh)
         if pad is not None:
             logits = logits.masked_fill(pad[:, vi, None, :], float("-inf"))
@@ -157,6 +158,23 @@ def test_cross_attention_matches_eq7_reference_and_masks():
     ref = m.norm(query + m.out_proj(torch.cat((
         _per_view(m, query, cond, feats, pos, 0), _per_view(m, query, cond, feats, pos, 1), torch.zeros(n, c)), -1)))
     torch.testing.assert_close(out_all, ref, rtol=1e-5, atol=1e-5)
+
+
+def test_cross_attention_value_position_matches_reference():
+    # The deviation switch: the values read F + Psi, so the output moves with where the attended tokens lie.
+    m = MultiViewCrossAttention(dim=16, num_heads=4, num_views=3, value_position=True).eval()
+    query, cond = torch.randn(4, 16), torch.randn(4, 3, 16)
+    feats, pos = torch.randn(4, 3, 6, 16), torch.randn(6, 16)
+    out = m(query, cond, feats, pos)
+    torch.testing.assert_close(out, _reference_cross_attention(m, query, cond, feats, pos, value_position=True),
+                               rtol=1e-5, atol=1e-5)
+    paper = MultiViewCrossAttention(dim=16, num_heads=4, num_views=3).eval()
+    paper.load_state_dict(m.state_dict())  # the switch adds no parameter
+    assert not torch.allclose(paper(query, cond, feats, pos), out)
+    # with one token a view the paper's output ignores Psi; with the switch it does not
+    one = feats[:, :, :1]
+    torch.testing.assert_close(paper(query, cond, one, pos[:1]), paper(query, cond, one, 2 * pos[:1]))
+    assert not torch.allclose(m(query, cond, one, pos[:1]), m(query, cond, one, 2 * pos[:1]))
 
 
 def _per_view(m, query, cond, feats, pos, vi):

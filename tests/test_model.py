@@ -113,6 +113,7 @@ def test_large_teachers_build(name):
     {"query__kind": "image"},
     {"heads__uncertainty": False},
     {"decoder__position_encoding": "learned"},
+    {"decoder__value_position": True},
     {"query__identity_dim": 1},
 ])
 def test_ablation_switches_run(overrides):

@@ -34,14 +34,17 @@ class PoseDecoderLayer(nn.Module):
         window: temporal window (keys per query, including itself).
         temporal: build the causal temporal attention block.
         dropout: dropout of attention weights, the temporal residual branch and the FFN.
+        value_position: the cross-attention adds the positional encoding to its values too (not Eq. 7; see
+            :class:`~epfv2_zoo.layers.multiview_cross_attention.MultiViewCrossAttention`).
     """
 
     def __init__(self, dim: int, num_heads: int, num_views: int, ffn_dim: int, window: int = 16,
-                 temporal: bool = True, dropout: float = 0.0) -> None:
+                 temporal: bool = True, dropout: float = 0.0, value_position: bool = False) -> None:
         super().__init__()
         self.dim = dim
         self.num_views = num_views
-        self.cross_attn = MultiViewCrossAttention(dim, num_heads, num_views, dropout=dropout)
+        self.cross_attn = MultiViewCrossAttention(dim, num_heads, num_views, dropout=dropout,
+                                                  value_position=value_position)
         self.temporal = temporal
         if temporal:
             self.temporal_attn = CausalTemporalAttention(dim, num_heads, window=window, dropout=dropout)

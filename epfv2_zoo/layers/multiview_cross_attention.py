@@ -13,7 +13,10 @@
   the paper cites. The decoder layer therefore adds no extra residual around this module.
 * ``sigma_v`` (the condition: camera embedding xi_v, plus the projected-2D-keypoint MLP in the
   refinement stage, Eq. 8) is computed by the caller; ``Psi`` (2D image positional encoding) is added
-  to the keys only, never to the values.
+  to the keys only, as Eq. 7 has it. ``value_position=True`` adds it to the values too (``MHA^(q + sigma_v, F_v + Psi,
+  F_v + Psi)``), a deviation from the paper for encoders whose features do not say where a token is (a frozen
+  convolutional backbone is translation-equivariant): one query token per view can then read where the tokens it
+  attends to lie, not only what they hold.
 * ``key_padding_mask`` follows ``nn.MultiheadAttention``: True = padded, not attended. Masking is an
   additive float bias with the dtype's most negative finite value (no -inf). A view with every key
   padded is computed unmasked and its contribution then set to exactly zero (no NaN, also in fp16).
@@ -61,9 +64,11 @@ class MultiViewCrossAttention(nn.Module):
         num_heads: attention heads (C must be divisible by it).
         num_views: V, the number of camera views (fixes ``out_proj``'s input size V * C).
         dropout: attention-weight dropout (training only).
+        value_position: add the keys' positional encoding to the values too (module docstring; not Eq. 7).
     """
 
-    def __init__(self, dim: int = 128, num_heads: int = 8, num_views: int = 2, dropout: float = 0.0) -> None:
+    def __init__(self, dim: int = 128, num_heads: int = 8, num_views: int = 2, dropout: float = 0.0,
+                 value_position: bool = False) -> None:
         super().__init__()
         if dim % num_heads != 0:
             raise ValueError(f"dim {dim} must be divisible by num_heads {num_heads}")
@@ -74,6 +79,7 @@ class MultiViewCrossAttention(nn.Module):
         self.num_views = num_views
         self.head_dim = dim // num_heads
         self.dropout = dropout
+        self.value_position = value_position
         self.q_proj = nn.Linear(dim, dim)
         self.k_proj = nn.Linear(dim, dim)
         self.v_proj = nn.Linear(dim, dim)
@@ -117,7 +123,8 @@ class MultiViewCrossAttention(nn.Module):
             query: pose query tokens, one per sample (N = batch x frames).
             condition: ``sigma_v`` per view ``(N, V, C)``, added to the query before ``q_proj``; None = no condition.
             features: flattened per-view feature maps, L = H' x W' tokens.
-            pos: positional encoding Psi added to the keys only; ``(L, C)``, ``(V, L, C)`` or ``(N, V, L, C)``.
+            pos: positional encoding Psi added to the keys (and with ``value_position`` the values); ``(L, C)``,
+                ``(V, L, C)`` or ``(N, V, L, C)``.
             key_padding_mask: ``(N, V, L)`` bool, True = padded (not attended).
         """
         self._check(query, condition, features, pos, key_padding_mask)
@@ -141,7 +148,8 @@ class MultiViewCrossAttention(nn.Module):
         weights = torch.softmax(scores, dim=-1)
         if self.training and self.dropout > 0:
             weights = F.dropout(weights, self.dropout)
-        pooled = torch.matmul(weights, features.reshape(n * v, length, c))  # (N*V, H, C): attention-weighted tokens
+        values = keys if self.value_position else features.reshape(n * v, length, c)
+        pooled = torch.matmul(weights, values)  # (N*V, H, C): attention-weighted tokens
         w_v = self.v_proj.weight.reshape(h, dh, c).transpose(1, 2)  # (H, C, Dh)
         attn = torch.matmul(pooled.transpose(0, 1), w_v) + self.v_proj.bias.reshape(h, 1, dh)  # (H, N*V, Dh)
         per_view = attn.transpose(0, 1).reshape(n, v, c)  # heads concatenated inside each view

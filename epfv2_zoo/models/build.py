@@ -23,7 +23,8 @@ from epfv2_zoo.models.query import PoseQuery
 def _decoder_layers(cfg: EPFv2Config, count: int) -> nn.ModuleList:
     d = cfg.decoder
     return nn.ModuleList(
-        PoseDecoderLayer(d.dim, d.num_heads, cfg.num_views, d.ffn_dim, d.window, temporal=d.temporal, dropout=d.dropout)
+        PoseDecoderLayer(d.dim, d.num_heads, cfg.num_views, d.ffn_dim, d.window, temporal=d.temporal, dropout=d.dropout,
+                         value_position=d.value_position)
         for _ in range(count)
     )
 

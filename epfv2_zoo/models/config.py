@@ -61,6 +61,10 @@ class DecoderConfig:
     projection_hidden_dim: int = 256
     #: Kind of 2D image positional encoding Psi added to the keys (Eq. 7): fixed "sine" or "learned".
     position_encoding: Literal["sine", "learned"] = "sine"
+    #: Add Psi to the cross-attention values as well as the keys. False is Eq. 7 (values are the bare features F_v).
+    #: True is a deviation from the paper: with a frozen convolutional encoder the features say what is in a token but
+    #: not where it is, and the single pose query can only read position through the values.
+    value_position: bool = False
     dropout: float = 0.0
 
 
