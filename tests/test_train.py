@@ -151,3 +151,24 @@ def test_frozen_parts_keep_their_batchnorm_statistics_and_trainable_patterns():
                if isinstance(m, torch.nn.modules.batchnorm._BatchNorm))
     with pytest.raises(ValueError, match="match no parameter"):
         EPFv2Supervised(arch="epfv2-tiny", trainable=["camera_embeding"])
+
+
+def test_backbone_lr_scale_groups_follow_the_schedule():
+    from epfv2_zoo.train.config import OptimConfig
+    from epfv2_zoo.train.supervised import adamw_with_schedule
+
+    from epfv2_zoo import create_model
+
+    net = create_model("epfv2-tiny")
+    cfg = OptimConfig(lr=1e-3, warmup_steps=0, decay="none", backbone_lr_scale=0.1)
+    opt = adamw_with_schedule(net, cfg, total_steps=10)["optimizer"]
+    backbone = {id(p) for p in net.backbone.parameters()}
+    seen = 0
+    for group in opt.param_groups:
+        ids = {id(p) for p in group["params"]}
+        assert ids <= backbone or not ids & backbone, "a group mixes backbone and decoder parameters"
+        assert group["lr"] == pytest.approx(1e-4 if ids <= backbone else 1e-3)
+        seen += len(ids)
+    assert seen == sum(1 for _ in net.parameters())
+    with pytest.raises(ValueError, match="backbone_lr_scale"):
+        OptimConfig(backbone_lr_scale=0.0)

@@ -24,6 +24,13 @@ class OptimConfig:
     #: torch's fused AdamW kernel (one kernel for every parameter per step; CUDA, and the CPU since torch 2.4): the
     #: same update up to rounding, faster on a GPU.
     fused: bool = False
+    #: The image backbone's learning rate as a fraction of ``lr`` (its parameters are those under ``backbone.``); 1.0
+    #: trains it at ``lr``. A lower one fine-tunes a pre-trained encoder without unlearning it.
+    backbone_lr_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not self.backbone_lr_scale > 0:
+            raise ValueError(f"backbone_lr_scale must be > 0 (freeze the backbone to stop it), got {self.backbone_lr_scale}")
 
 
 @dataclass

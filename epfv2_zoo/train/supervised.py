@@ -41,17 +41,29 @@ def label_mask(batch: EgoBatch) -> Tensor:
     return mask
 
 
-def parameter_groups(module: nn.Module, weight_decay: float) -> list[dict[str, Any]]:
-    """AdamW groups: no weight decay on biases, norm weights, embeddings and other 1-D or learned-token parameters."""
-    decay, no_decay = [], []
+def parameter_groups(module: nn.Module, weight_decay: float, lr: float | None = None,
+                     backbone_lr_scale: float = 1.0) -> list[dict[str, Any]]:
+    """AdamW groups: no weight decay on biases, norm weights, embeddings and other 1-D or learned-token parameters.
+
+    With ``lr`` and a ``backbone_lr_scale`` other than 1, the parameters named ``backbone.*`` or ``*.backbone.*`` get
+    groups of their own at ``lr * backbone_lr_scale``. Empty groups are left out.
+    """
+    groups: dict[tuple[bool, bool], list[nn.Parameter]] = {}
     for name, p in module.named_parameters():
         if not p.requires_grad:
             continue
-        if p.ndim <= 1 or name.endswith(".bias") or "embedding" in name or "norm" in name.lower():
-            no_decay.append(p)
-        else:
-            decay.append(p)
-    return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+        no_decay = p.ndim <= 1 or name.endswith(".bias") or "embedding" in name or "norm" in name.lower()
+        in_backbone = backbone_lr_scale != 1.0 and (name.startswith("backbone.") or ".backbone." in name)
+        groups.setdefault((no_decay, in_backbone), []).append(p)
+    out = []
+    for (no_decay, in_backbone), params in sorted(groups.items()):
+        group: dict[str, Any] = {"params": params, "weight_decay": 0.0 if no_decay else weight_decay}
+        if in_backbone:
+            if lr is None:
+                raise ValueError("parameter_groups: a backbone_lr_scale needs the base lr")
+            group["lr"] = lr * backbone_lr_scale
+        out.append(group)
+    return out
 
 
 def lr_lambda(cfg: OptimConfig, total_steps: int):
@@ -74,8 +86,8 @@ def lr_lambda(cfg: OptimConfig, total_steps: int):
 def adamw_with_schedule(module: nn.Module, cfg: OptimConfig, total_steps: int) -> dict[str, Any]:
     """Lightning's ``configure_optimizers`` answer: AdamW on :func:`parameter_groups` (fused when ``cfg.fused``) and the
     per-step :func:`lr_lambda` schedule."""
-    opt = torch.optim.AdamW(parameter_groups(module, cfg.weight_decay), lr=cfg.lr, betas=cfg.betas,
-                            fused=True if cfg.fused else None)
+    groups = parameter_groups(module, cfg.weight_decay, cfg.lr, cfg.backbone_lr_scale)
+    opt = torch.optim.AdamW(groups, lr=cfg.lr, betas=cfg.betas, fused=True if cfg.fused else None)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda(cfg, total_steps))
     return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
 
