@@ -129,6 +129,32 @@ def test_split_export_is_the_stream_step_cut_at_the_features(tiny, tmp_path):
     assert json.loads(metas[0]["epfv2.features"]) == list(decoder.feature_shape)
 
 
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+@pytest.mark.parametrize("mode", ["clip", "stream", "encoder", "decoder"])
+def test_a_gpu_export_passes_its_check_with_tf32_on_and_writes_the_cpu_graph(tiny, tmp_path, mode, monkeypatch):
+    import copy
+
+    from onnx import numpy_helper
+
+    monkeypatch.setattr(torch.backends.cuda.matmul, "allow_tf32", True)  # what the check must turn off meanwhile
+    monkeypatch.setattr(torch.backends.cudnn, "allow_tf32", True)
+    on_gpu = copy.deepcopy(tiny).cuda()
+    cpu = export_onnx(tiny, tmp_path / "cpu.onnx", mode, frames=2 if mode == "clip" else None)
+    gpu = export_onnx(on_gpu, tmp_path / "gpu.onnx", mode, frames=2 if mode == "clip" else None)
+    report = check_export(on_gpu, gpu, batch_size=2, frames=None if mode == "clip" else tiny.cfg.decoder.window + 2)
+    assert report.passed, report.summary()
+    assert torch.backends.cuda.matmul.allow_tf32 and torch.backends.cudnn.allow_tf32  # restored
+    graphs = [onnx.load(str(e.path)) for e in (cpu, gpu)]
+    assert [n.op_type for n in graphs[0].graph.node] == [n.op_type for n in graphs[1].graph.node]
+    assert [i.name for i in graphs[0].graph.input] == [i.name for i in graphs[1].graph.input]
+    assert ({p.key: p.value for p in graphs[0].metadata_props} == {p.key: p.value for p in graphs[1].metadata_props})
+    weights = [[(i.name, numpy_helper.to_array(i)) for i in g.graph.initializer] for g in graphs]
+    assert len(weights[0]) == len(weights[1])
+    for (name, value), (_, other) in zip(*weights):  # folded constants computed on each device: float32 rounding apart
+        assert other.dtype == value.dtype and other.shape == value.shape, name
+        np.testing.assert_allclose(other, value, rtol=1e-5, atol=1e-6, err_msg=name)
+
+
 def test_split_export_refuses_what_it_cannot_split(tiny, tmp_path):
     from epfv2_zoo.export.quantize import calibration_feeds, quantize_export
 

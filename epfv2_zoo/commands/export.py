@@ -11,9 +11,13 @@ prints the max abs differences; the exit status is 1 when they exceed ``--tolera
 ``--mode decoder`` write the two halves of the stream step (:mod:`epfv2_zoo.export.split`): run both with
 ``OnnxTracker(DECODER, encoder=ENCODER)``, or the encoder elsewhere and ``step(features=...)``.
 
-No ``--device``: the export traces on the CPU, and the check's eager reference runs there too, beside onnxruntime's
-CPU provider, so that a difference above ``--tolerance`` means the graph and not GPU arithmetic (TF32 convolutions
-alone exceed 1e-4).
+``--device`` (:mod:`epfv2_zoo.commands.device`; ``auto`` by default, the GPU when there is one) is where the eager
+model is loaded, traced and the check's reference computed; onnxruntime runs on its CPU provider. The trace and the
+check turn TF32 off while they run and compare on the CPU (:mod:`epfv2_zoo.export.device`), so that a difference
+above ``--tolerance`` means the graph and not GPU arithmetic (TF32 convolutions alone exceed 1e-4); the written graph
+is the same whatever the device (its weights are copied out). A device this machine lacks is one line, exit status 2,
+before anything is read or written. The check's frames and, with ``--quantize int8``, the calibration frames show a
+progress bar on stderr; ``--quiet`` leaves the bars out (the report is printed all the same).
 """
 
 from __future__ import annotations
@@ -22,7 +26,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from epfv2_zoo.commands.flags import add_image_size, add_model, image_size, require_model
+from epfv2_zoo.commands.device import add_device, resolve_device
+from epfv2_zoo.commands.flags import add_image_size, add_model, add_quiet, image_size, require_model
 from epfv2_zoo.export import MODES
 
 #: What ``--model`` takes.
@@ -57,6 +62,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keep-float", nargs="*", default=None,
                         help="--quantize: op types or node names kept float32 (default: MatMul, where the graph has "
                              "any)")
+    add_device(parser, help="where the eager model is loaded, traced and checked: auto (default: the first CUDA GPU "
+                            "when there is one, else the CPU), cpu, cuda or cuda:N; onnxruntime checks on the CPU, TF32 "
+                            "is off meanwhile, and the graph written is the same on every device")
+    add_quiet(parser, help="no progress bars on stderr (the check's frames, the int8 calibration); the report is "
+                           "printed all the same")
 
 
 def _overrides(args: argparse.Namespace) -> dict:
@@ -72,7 +82,8 @@ def _overrides(args: argparse.Namespace) -> dict:
     return out
 
 
-def _load_model(args: argparse.Namespace):
+def _load_model(args: argparse.Namespace, device):
+    """The model to export, on ``device``."""
     if args.random_weights:
         from epfv2_zoo.models.registry import create_model
 
@@ -81,13 +92,13 @@ def _load_model(args: argparse.Namespace):
         print(f"WARNING: {args.model}: random weights (--random-weights); the exported model is untrained",
               file=sys.stderr)
         torch.manual_seed(0)  # the same weights on every call: an --mode encoder and a --mode decoder file pair up
-        return create_model(args.model, **_overrides(args))
+        return create_model(args.model, **_overrides(args)).to(device)  # built on the CPU: the same on every device
     try:
         from epfv2_zoo.hub.load import load
     except ImportError:  # the Hub layer is not installed in this build
         raise ValueError(f"cannot load weights for {args.model!r} (epfv2_zoo.hub is not available); pass "
                          "--random-weights to export the architecture with random weights") from None
-    return load(args.model)
+    return load(args.model, map_location=device)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -96,11 +107,12 @@ def run(args: argparse.Namespace) -> int:
     from epfv2_zoo.geometry.rig import Rig
 
     require_model(args, WEIGHTS)
+    device = resolve_device(args.device)  # a device this machine lacks: one line, before anything is read
     if args.quantize:
         from epfv2_zoo.export.quantize import check_quantizable
 
         check_quantizable(args.mode)  # before the export, not after it
-    model = _load_model(args).float().eval()
+    model = _load_model(args, device).float().eval()
     rig = Rig.load(args.rig) if args.rig else None
     height, width = args.image_size or (None, None)
     exported = export_onnx(model, args.out, args.mode, views=args.views, height=height, width=width,
@@ -108,12 +120,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {exported.path} ({exported.mode} mode, opset {exported.opset}): {exported.views} views of "
           f"{exported.height}x{exported.width}" + (f", {exported.frames} frames" if exported.mode == "clip" else "")
           + ("" if exported.mode == "encoder" else f"; camera models per view {list(exported.view_models)}")
-          + "; dynamic batch")
+          + f"; dynamic batch; traced on {device}")
     print("  inputs:  " + ", ".join(exported.input_names))
     print("  outputs: " + ", ".join(exported.output_names))
     passed = True
     if not args.no_check:
-        report = check_export(model, exported, tolerance=args.tolerance)
+        report = check_export(model, exported, tolerance=args.tolerance, progress=not args.quiet)
         print(report.summary())
         passed = report.passed
     if args.quantize:
@@ -145,6 +157,6 @@ def _quantize(model, exported, args: argparse.Namespace) -> Path:
     from epfv2_zoo.export.quantize import calibration_feeds, quantize_export
 
     out = exported.path.with_name(exported.path.stem + "_int8.onnx")
-    feeds = calibration_feeds(exported.path, _calibration_sequences(model, args))
+    feeds = calibration_feeds(exported.path, _calibration_sequences(model, args), progress=not args.quiet)
     keep = None if args.keep_float is None else tuple(args.keep_float)
-    return quantize_export(exported.path, out, feeds, keep_float=keep).path
+    return quantize_export(exported.path, out, feeds, keep_float=keep, progress=not args.quiet).path

@@ -35,6 +35,10 @@ class ClipInputs:
         """Frame ``t``: images ``(B, V, C, H, W)`` and ``world_from_headset (B, 4, 4)``."""
         return self.images[:, t], self.world_from_headset[:, t]
 
+    def to(self, device: torch.device | str) -> ClipInputs:
+        """The same inputs on ``device`` (where the model is: they are made on the CPU)."""
+        return ClipInputs(self.images.to(device), self.world_from_headset.to(device), self.rig.to(device=device))
+
 
 def default_export_rig(views: int, height: int, width: int, channels: int = 1) -> Rig:
     """``views`` pinhole cameras of ``width x height`` px looking 45 degrees down, yaw-spread 0.6 rad apart."""

@@ -7,6 +7,9 @@ every view baked in). Only the batch axis is dynamic. The file carries its contr
 ``epfv2.view_models`` (JSON list), ``epfv2.frames``, ``epfv2.features`` (encoder and decoder: ``[V, L, C]``),
 ``epfv2.state_pairs`` (stream and decoder: JSON ``{output: input}`` to feed back each frame), ``epfv2.units`` and
 ``epfv2.frames_convention``, so a runtime without this package can use it.
+
+The model is traced where its parameters are (the CPU or a GPU: the example inputs are moved there) with TF32 off
+(:mod:`epfv2_zoo.export.device`); the graph does not depend on that device, its weights are copied out.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import torch
 
 from epfv2_zoo.errors import require
 from epfv2_zoo.export import MODES, PER_FRAME
+from epfv2_zoo.export.device import exact_float32, model_device
 from epfv2_zoo.export.inputs import random_clip
 from epfv2_zoo.export.split import make_wrapper
 from epfv2_zoo.export.wrappers import StreamExportWrapper
@@ -66,10 +70,10 @@ def _check_size(model: EPFv2, views: int | None, height: int | None, width: int 
 
 def example_inputs(wrapper, rig: Rig, batch: int, frames: int, height: int, width: int,
                    seed: int = 0) -> list[Tensor]:
-    """Flat inputs for ``wrapper`` (its ``input_names`` order) from :func:`random_clip`: the whole clip in clip
-    mode; its first frame (and the empty state) in the per-frame modes. Identity-conditioned models get
-    ``subject = 1.7``."""
-    clip = random_clip(rig, batch, frames, height, width, seed)
+    """Flat inputs for ``wrapper`` (its ``input_names`` order) from :func:`random_clip`, on the device of its model:
+    the whole clip in clip mode; its first frame (and the empty state) in the per-frame modes. Identity-conditioned
+    models get ``subject = 1.7``."""
+    clip = random_clip(rig, batch, frames, height, width, seed).to(model_device(wrapper.model))
     subject = default_subject(wrapper, batch)
     if wrapper.mode in PER_FRAME:
         images, pose = clip.frame(0)
@@ -79,8 +83,11 @@ def example_inputs(wrapper, rig: Rig, batch: int, frames: int, height: int, widt
 
 
 def default_subject(wrapper, batch: int) -> Tensor | None:
-    """``(B, K)`` identity metadata of 1.7 (e.g. height in m) for identity-conditioned models, else None."""
-    return torch.full((batch, wrapper.identity_dim), 1.7) if wrapper.identity_dim else None
+    """``(B, K)`` identity metadata of 1.7 (e.g. height in m) for identity-conditioned models, else None; on the
+    device of ``wrapper``'s model."""
+    if not wrapper.identity_dim:
+        return None
+    return torch.full((batch, wrapper.identity_dim), 1.7, device=model_device(wrapper.model))
 
 
 def export_onnx(model: EPFv2, path: str | Path, mode: str = "clip", *, views: int | None = None,
@@ -89,7 +96,8 @@ def export_onnx(model: EPFv2, path: str | Path, mode: str = "clip", *, views: in
     """Write ``model`` (float32, eval mode) as an ONNX file with a dynamic batch axis.
 
     Args:
-        model: the network, float32 (exported in eval mode; its training flag is restored afterwards).
+        model: the network, float32 (exported in eval mode; its training flag is restored afterwards), traced on the
+            device it is on, TF32 off (module docstring).
         path: the ``.onnx`` file to write.
         mode: ``"clip"`` (``images (B, T, V, C, H, W)`` -> outputs ``(B, T, ...)``), ``"stream"`` (one frame plus
             the explicit state -> this frame's outputs and the next state; see :mod:`epfv2_zoo.export.wrappers`),
@@ -133,14 +141,15 @@ def export_onnx(model: EPFv2, path: str | Path, mode: str = "clip", *, views: in
     if dtypes != {torch.float32}:
         raise ValueError(f"export needs a float32 model, got parameters of {sorted(map(str, dtypes))}; call .float()")
     was_training = model.training
-    wrapper = make_wrapper(model, rig, mode)
-    inputs = example_inputs(wrapper, rig, batch=1, frames=t, height=h, width=w)
+    with exact_float32():  # the decoder graph's constant Psi comes out of model.encode here
+        wrapper = make_wrapper(model, rig, mode)
+        inputs = example_inputs(wrapper, rig, batch=1, frames=t, height=h, width=w)
     names_in, names_out = wrapper.input_names, wrapper.output_names
     dynamic = {n: {0: "batch"} for n in names_in + names_out}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        with torch.no_grad(), warnings.catch_warnings():
+        with torch.no_grad(), exact_float32(), warnings.catch_warnings():
             warnings.simplefilter("ignore", torch.jit.TracerWarning)
             warnings.filterwarnings("ignore", message=".*Constant folding.*")
             warnings.simplefilter("ignore", DeprecationWarning)  # the legacy (TorchScript) exporter is chosen on purpose

@@ -48,11 +48,21 @@ class QuantizedModel:
 
 
 def calibration_feeds(fp32_path: str | Path, sequences: Iterable[tuple[np.ndarray, np.ndarray]],
-                      max_feeds: int = 64) -> list[dict[str, np.ndarray]]:
+                      max_feeds: int = 64, progress: bool = False) -> list[dict[str, np.ndarray]]:
     """Graph input dicts for calibration: ``sequences`` of ``(images (T, V, C, H, W), world_from_headset (T, 4,
     4))``; a stream-mode graph is stepped through each (state fed back), a clip-mode graph gets each clip whole, an
     encoder graph each frame.
-    At most ``max_feeds`` dicts."""
+    At most ``max_feeds`` dicts; ``progress``: a progress bar (tqdm, on stderr) over them."""
+    from tqdm.auto import tqdm
+
+    with tqdm(total=max_feeds, desc="int8 calibration frames", unit="feed", leave=False,
+              disable=not progress) as bar:
+        feeds = _calibration_feeds(fp32_path, sequences, max_feeds, bar.update)
+    return feeds
+
+
+def _calibration_feeds(fp32_path: str | Path, sequences: Iterable[tuple[np.ndarray, np.ndarray]], max_feeds: int,
+                       tick) -> list[dict[str, np.ndarray]]:
     from epfv2_zoo.runtime import OnnxTracker
 
     ort = require("onnxruntime")
@@ -69,6 +79,7 @@ def calibration_feeds(fp32_path: str | Path, sequences: Iterable[tuple[np.ndarra
         for images, _ in sequences:
             for t in range(images.shape[0]):
                 feeds.append({"images": check_images(images[t], shape)})
+                tick(1)
                 if len(feeds) >= max_feeds:
                     return feeds
         return feeds
@@ -82,6 +93,7 @@ def calibration_feeds(fp32_path: str | Path, sequences: Iterable[tuple[np.ndarra
                     feed["world_from_headset"] = poses[t][None].astype(np.float32)
                 feeds.append({k: np.array(v, copy=True) for k, v in feed.items()})
                 tracker.step(images[t], poses[t])
+                tick(1)
                 if len(feeds) >= max_feeds:
                     return feeds
         return feeds
@@ -94,6 +106,7 @@ def calibration_feeds(fp32_path: str | Path, sequences: Iterable[tuple[np.ndarra
             if "world_from_headset" in names:
                 feed["world_from_headset"] = poses[None, start:start + frames].astype(np.float32)
             feeds.append(feed)
+            tick(1)
             if len(feeds) >= max_feeds:
                 return feeds
     return feeds
@@ -121,9 +134,9 @@ def between_convolutions(graph, excluded: Iterable[str] = ()) -> set[str]:
 
 
 class _Reader:
-    """onnxruntime's ``CalibrationDataReader`` protocol over a list of feeds."""
+    """onnxruntime's ``CalibrationDataReader`` protocol over a list of feeds (an iterable: a progress bar's)."""
 
-    def __init__(self, feeds: Sequence[dict[str, np.ndarray]]) -> None:
+    def __init__(self, feeds: Iterable[dict[str, np.ndarray]]) -> None:
         self._feeds: Iterator[dict[str, np.ndarray]] = iter(feeds)
 
     def get_next(self) -> dict[str, np.ndarray] | None:
@@ -139,7 +152,8 @@ def check_quantizable(mode: str | None) -> None:
 
 
 def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence[dict[str, np.ndarray]], *,
-                    per_channel: bool = True, keep_float: Sequence[str] | None = None) -> QuantizedModel:
+                    per_channel: bool = True, keep_float: Sequence[str] | None = None,
+                    progress: bool = False) -> QuantizedModel:
     """Write the int8 (QDQ) version of ``fp32_path`` to ``out_path`` (module docstring).
 
     Args:
@@ -149,7 +163,10 @@ def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence
         per_channel: per-output-channel weight scales (recommended for convolutions).
         keep_float: node names or op types to leave in float32 (default: those of :data:`DEFAULT_KEEP_FLOAT` the
             graph has, e.g. none in a convolutional encoder graph, a ViT encoder's MatMuls; () for none).
+        progress: a progress bar (tqdm, on stderr) over the feeds as the calibration runs them.
     """
+    from tqdm.auto import tqdm
+
     onnx = require("onnx")
     require("onnxruntime")  # its quantisation tools, imported below
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
@@ -176,10 +193,11 @@ def quantize_export(fp32_path: str | Path, out_path: str | Path, feeds: Sequence
         exclude = [n.name for n in graph.node if n.name in keep_float or n.op_type in keep_float]
         between = between_convolutions(graph, exclude)
         exclude += [n.name for n in graph.node if n.op_type in BETWEEN_CONVOLUTIONS and n.name not in between]
-        quantize_static(str(pre), str(out_path), _Reader(feeds), quant_format=QuantFormat.QDQ,
-                        per_channel=per_channel, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                        op_types_to_quantize=[*QUANTIZED_OPS, *BETWEEN_CONVOLUTIONS], nodes_to_exclude=exclude,
-                        calibrate_method=CalibrationMethod.MinMax)
+        with tqdm(feeds, desc="int8 calibration", unit="feed", leave=False, disable=not progress) as feeding:
+            quantize_static(str(pre), str(out_path), _Reader(feeding), quant_format=QuantFormat.QDQ,
+                            per_channel=per_channel, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+                            op_types_to_quantize=[*QUANTIZED_OPS, *BETWEEN_CONVOLUTIONS], nodes_to_exclude=exclude,
+                            calibrate_method=CalibrationMethod.MinMax)
     quantized = onnx.load(str(out_path))
     del quantized.metadata_props[:]
     for prop in source.metadata_props:

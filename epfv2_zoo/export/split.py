@@ -20,6 +20,7 @@ import inspect
 
 import torch
 
+from epfv2_zoo.export.device import model_device
 from epfv2_zoo.export.wrappers import ClipExportWrapper, StreamExportWrapper, _ExportWrapper
 from epfv2_zoo.geometry.rig import Rig, RigBatch
 from epfv2_zoo.models.epfv2 import EPFv2
@@ -111,9 +112,9 @@ class DecoderExportWrapper(StreamExportWrapper):
 
 def make_wrapper(model: EPFv2, rig: Rig | RigBatch, mode: str) -> _ExportWrapper:
     """The wrapper for ``mode`` ``"clip"``, ``"stream"`` (:mod:`epfv2_zoo.export.wrappers`), ``"encoder"`` or
-    ``"decoder"`` (this module), in eval mode."""
+    ``"decoder"`` (this module), in eval mode, on the model's device (its baked rig layout moved there)."""
     wrappers = {w.mode: w for w in (ClipExportWrapper, StreamExportWrapper, EncoderExportWrapper,
                                     DecoderExportWrapper)}
     if mode not in wrappers:
         raise ValueError(f"mode must be one of {sorted(wrappers)}, got {mode!r}")
-    return wrappers[mode](model, rig).eval()
+    return wrappers[mode](model, rig).to(model_device(model)).eval()
