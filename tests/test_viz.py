@@ -287,9 +287,13 @@ def test_cli_viz_writes_pngs_and_gif(clip, tmp_path, capsys):
         assert sum(1 for _ in ImageSequence.Iterator(gif)) == 3
     with Image.open(pngs[0]) as png:
         assert gif.size == png.size
-    assert str(out / "sequence.gif") in capsys.readouterr().out
-    assert main(["viz", "--predictions", str(pred), "--out", str(tmp_path / "one"), "--frame", "2", "--dpi", "40"]) == 0
+    captured = capsys.readouterr()
+    assert str(out / "sequence.gif") in captured.out and "viz: " in captured.err  # the panels' progress bar
+    assert main(["viz", "--predictions", str(pred), "--out", str(tmp_path / "one"), "--frame", "2", "--dpi", "40",
+                 "--quiet"]) == 0
     assert [p.name for p in (tmp_path / "one").iterdir()] == ["summary.png"]
+    captured = capsys.readouterr()
+    assert captured.err == "" and captured.out.strip() == str(tmp_path / "one" / "summary.png")  # --quiet: no bar
     assert main(["viz", "--predictions", str(tmp_path / "missing.npz"), "--out", str(out)]) == 2
     assert "no prediction file" in capsys.readouterr().err
 

@@ -13,6 +13,9 @@ the model with :func:`epfv2_zoo.load` onto ``--device`` (:mod:`epfv2_zoo.command
 the synthetic split at the model's image size (``model.cfg.image_size``) through the model's own rig (``model.default_rig``, which must have that image
 size and the model's view count), run one causal batch forward over the ``T`` frames and draw the result
 exactly as the prediction-file mode does; the predictions are also saved as ``DIR/predictions.npz``.
+
+Drawing the panels shows a progress bar on stderr (a panel takes a fraction of a second, a sequence several seconds);
+``--quiet`` leaves it out and keeps the list of files written.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import argparse
 from pathlib import Path
 
 from epfv2_zoo.commands.device import add_device, resolve_device
-from epfv2_zoo.commands.flags import add_deprecated, add_split
+from epfv2_zoo.commands.flags import add_deprecated, add_quiet, add_split
 
 DATASETS = ("synthetic",)
 
@@ -51,16 +54,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rerun", type=Path, default=None,
                         help="also write a Rerun recording (.rrd) of every frame, in the headset frame (needs "
                              "rerun-sdk: pip install 'epfv2_zoo[viz]')")
+    add_quiet(parser, help="no progress bar over the panels drawn (the files written are listed all the same)")
 
 
 def write_outputs(predictions, out_dir: Path, frames: list[int], video: str | None = None, fps: float = 15.0,
-                  dpi: int = 80, single: bool = False) -> list[Path]:
+                  dpi: int = 80, single: bool = False, progress: bool = False) -> list[Path]:
     """Draw ``frames`` of ``predictions`` into ``out_dir``; returns the files written.
 
     ``single``: write the one frame as ``summary.png``; otherwise ``frame_<t>.png`` each (+ ``sequence.<video>``,
-    ``video`` being ``"gif"`` or ``"mp4"``).
+    ``video`` being ``"gif"`` or ``"mp4"``). ``progress``: a progress bar (tqdm, on stderr) over the panels.
     """
     from PIL import Image
+    from tqdm.auto import tqdm
 
     from epfv2_zoo.viz.sequence import render_sequence, summary_panel
     from epfv2_zoo.viz.style import figure_to_array
@@ -68,7 +73,7 @@ def write_outputs(predictions, out_dir: Path, frames: list[int], video: str | No
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     pixels = []
-    for t in frames:
+    for t in tqdm(frames, desc="viz", unit="panel", leave=False, disable=not progress):
         fig = summary_panel(predictions.frame(t))
         fig.set_dpi(dpi)
         arr = figure_to_array(fig)
@@ -162,7 +167,8 @@ def run(args: argparse.Namespace) -> int:
         frames, single = [args.frame], True
     else:
         frames, single = list(range(0, preds.num_frames, args.stride))[: args.max_frames], False
-    written = write_outputs(preds, args.out, frames, video=args.video, fps=args.fps, dpi=args.dpi, single=single)
+    written = write_outputs(preds, args.out, frames, video=args.video, fps=args.fps, dpi=args.dpi, single=single,
+                            progress=not args.quiet)
     if args.rerun is not None:
         written.append(write_predictions_rrd(preds, args.rerun))
     for path in written:
