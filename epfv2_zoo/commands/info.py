@@ -4,13 +4,21 @@ EPFv1 models also the supplementary's three-way attention table (``--attention``
 ``--list`` lists the architectures, ``--zoo`` the model-zoo table, ``--recipes`` the training recipes and overlays
 with their one-line purpose (the first comment line of each file). ``NAME`` as a positional is the old spelling
 (kept, with a notice).
+
+The FLOP count runs the network once (a zero frame, torch's FLOP counter) on ``--device``
+(:mod:`epfv2_zoo.commands.device`): seconds for a ResNet, half a minute for a ViT-L on a CPU, so a status line on
+stderr says so while it runs (``--quiet`` leaves it out). The counts are the device's: torch's counter sees fused
+attention (``scaled_dot_product_attention``, a ViT backbone's) on CUDA but not on the CPU, where it counts 0 for it.
+``--list``, ``--zoo``, ``--recipes``, ``--attention`` and ``--no-flops`` run no network.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 
-from epfv2_zoo.commands.flags import add_image_size, add_model, image_size
+from epfv2_zoo.commands.device import add_device, resolve_device
+from epfv2_zoo.commands.flags import add_image_size, add_model, add_quiet, image_size
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,6 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--attention", action="store_true",
                         help="print the supplementary's table of the three spatial attention modules (EPFv1 "
                              "deformable, 16-query standard, EPFv2's 1 query) from the built layers and exit")
+    add_device(parser, help="where the FLOP count's one forward runs: auto (default: the first CUDA GPU when there is "
+                            "one, else the CPU), cpu, cuda or cuda:N (torch's counter sees fused attention on CUDA "
+                            "only)")
+    add_quiet(parser, help="no status line on stderr while the FLOPs are counted")
 
 
 def purpose(path) -> str:
@@ -53,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from epfv2_zoo.models.summary import summarize
     from epfv2_zoo.models.registry import create_model, get_config, list_models
 
+    device = resolve_device(args.device)  # a device this machine lacks: one line, whatever is asked
     if args.zoo:
         from epfv2_zoo.hub.zoo_table import zoo_table
 
@@ -74,7 +87,18 @@ def run(args: argparse.Namespace) -> int:
         size = image_size(args, get_config(args.model).image_size)
         overrides = {"image_size": size}
     model = create_model(args.model, **overrides)
-    print(summarize(model, flops=not args.no_flops))
+    if not args.no_flops:
+        import torch
+
+        if not args.quiet:
+            h, w = model.cfg.image_size
+            print(f"[info] counting the FLOPs of {args.model}: one forward of a zero frame ({model.cfg.num_views} "
+                  f"views of {h}x{w}) on {device} ...", file=sys.stderr, flush=True)
+        model = model.to(device)
+        with torch.device(device):  # summarize's dummy inputs come from torch's factory functions: made there
+            print(summarize(model, flops=True))
+    else:
+        print(summarize(model, flops=False))
     if model.cfg.architecture in ("epfv2", "epfv1"):
         from epfv2_zoo.models.attention_table import attention_table
 
