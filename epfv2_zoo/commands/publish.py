@@ -4,17 +4,26 @@ Writes config.json, model.safetensors (the student only), rig.json and the model
 ``--install`` also installs the folder into the local Hugging Face cache (``epfv2_zoo.load(NAME)`` then works
 offline); ``--push`` creates the Hub repo and uploads the folder in one commit, then prints the lines to pin in
 ``model_cards/<NAME>.yaml``.
+
+No ``--device``: publishing runs no network (the weights are read on the CPU and written out as they are).
+``--quiet`` leaves out huggingface_hub's upload progress bars (``--push``); the files written are listed all the same.
+The input is a checkpoint file or folder, not weights ``--model`` names: ``--name`` is the weight name it is published
+as.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+from collections.abc import Iterator
 from pathlib import Path
 
+from epfv2_zoo.commands.flags import add_quiet
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.epilog = "no --device: publishing runs no network (the weights are read on the CPU and written out as they are)"
     parser.add_argument("checkpoint", help="Lightning checkpoint written by `epfv2 fit` (.ckpt), or a published repo "
                                            "folder to republish (e.g. with --metrics-file of a new measurement)")
     parser.add_argument("--name", required=True, help="weight name (a record in model_cards/, or your own)")
@@ -35,6 +44,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="print the record lines that ship the folder inside the package (status: bundled)")
     parser.add_argument("--push", action="store_true", help="create the Hub repo and upload it in one commit")
     parser.add_argument("--private", action="store_true", help="with --push: create a private repo")
+    add_quiet(parser, help="with --push: no upload progress bars (huggingface_hub's) on stderr")
+
+
+@contextlib.contextmanager
+def hub_progress_bars(enabled: bool) -> Iterator[None]:
+    """huggingface_hub's progress bars off inside the block unless ``enabled``; as they were afterwards."""
+    from huggingface_hub.utils import are_progress_bars_disabled, disable_progress_bars, enable_progress_bars
+
+    turn_off = not enabled and not are_progress_bars_disabled()
+    if turn_off:
+        disable_progress_bars()
+    try:
+        yield
+    finally:
+        if turn_off:
+            enable_progress_bars()
 
 
 def read_metrics_file(path: str):
@@ -78,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
               f"these lines in model_cards/{args.name}.yaml:")
         print(record_update(folder, folder_commit(folder.path), status="bundled"))
     if args.push:
-        commit = push_folder(folder.path, args.repo_id, private=args.private or None)
+        with hub_progress_bars(not args.quiet):
+            commit = push_folder(folder.path, args.repo_id, private=args.private or None)
         print(f"pushed {args.repo_id} in one commit {commit}; pin it in model_cards/{args.name}.yaml:")
         print(record_update(folder, commit))
     return 0
