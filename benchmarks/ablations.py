@@ -10,9 +10,16 @@ Run: ``.venv/bin/python benchmarks/ablations.py [--quick] [--out runs/ablations]
 
 from __future__ import annotations
 
-import sys
+import argparse
 
-from epfv2_zoo.bench.study.cli import main
+from epfv2_zoo.commands.bench import add_benchmark_arguments, run
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python benchmarks/ablations.py", description=__doc__.split("\n\n")[0])
+    add_benchmark_arguments(parser, "ablations")
+    return run(parser.parse_args(argv))
+
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -4,7 +4,10 @@ A benchmark is a module exposing ``HELP`` (one line), ``add_arguments(parser)`` 
 int`` (the contract of the zoo commands; ``run_cli`` where ``run`` is its library function), registered in
 :data:`BENCHMARKS`; adding one is one entry. ``GRAMMAR`` (flag -> help) names the flags it shares with every command
 (``model``, ``image_size``, ``quiet``, ``device``): they are added here, spelt by :mod:`~epfv2_zoo.commands.flags`
-and :mod:`~epfv2_zoo.commands.device`, because the bench layer imports no command.
+and :mod:`~epfv2_zoo.commands.device`, because the bench layer imports no command; ``OLD_SPELLINGS`` (old flag ->
+(``GRAMMAR`` key, old value -> new value)) keeps a benchmark's own old flag for a shared one working, with a notice.
+Every benchmark takes ``--quiet`` (its progress goes to stderr); one that runs a torch network takes ``--device`` or
+says in its help why it measures the CPU only.
 ``ablations``: the paper's ablation study on the synthetic rig (:mod:`epfv2_zoo.bench.study`);
 ``latency``: per-frame streaming latency beside the paper's table (:mod:`epfv2_zoo.bench.latency`);
 ``quantization``: int8 against float32 onnxruntime (:mod:`epfv2_zoo.bench.quantization`);
@@ -20,7 +23,7 @@ import argparse
 import importlib
 
 from epfv2_zoo.commands.device import add_device, resolve_device
-from epfv2_zoo.commands.flags import add_image_size, add_model, add_quiet
+from epfv2_zoo.commands.flags import add_deprecated, add_image_size, add_model, add_quiet
 
 #: Benchmark name -> module (``HELP``, ``add_arguments``, ``run``, optional ``GRAMMAR``).
 BENCHMARKS: dict[str, str] = {
@@ -49,6 +52,8 @@ def add_benchmark_arguments(parser: argparse.ArgumentParser, name: str) -> None:
         add_quiet(parser, grammar["quiet"])
     if "device" in grammar:
         add_device(parser, grammar["device"])
+    for old, (key, values) in getattr(module, "OLD_SPELLINGS", {}).items():
+        add_deprecated(parser, old, "--" + key.replace("_", "-"), dest=key, type=lambda v, values=values: values.get(v, v))
     module.add_arguments(parser)
     parser.set_defaults(_bench_run=getattr(module, "run_cli", module.run), _bench_prog=parser.prog)
 

@@ -4,7 +4,8 @@
 ``--steps`` and ``--only`` narrow it; ``--encoder`` points at the heatmap encoder; ``--report-only`` rebuilds the
 report from the finished runs under ``--out``;
 ``--list`` prints the variants as built. The module follows the zoo commands' contract (``HELP``,
-``add_arguments``, ``run``).
+``add_arguments``, ``run``); ``--device`` (where every run trains and tests; ``--accelerator`` is its old spelling)
+and ``--quiet`` (no per-run lines on stderr, no Lightning step bar) are the shared flags of :data:`GRAMMAR`.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import functools
 import json
 from pathlib import Path
 
+from epfv2_zoo.bench.progress import progress_log
 from epfv2_zoo.bench.study.definition import (DEFAULT_BUDGET, MEAN_POSE, QUICK_BUDGET, Study, paper_study,
                                               result_path, run_specs)
 from epfv2_zoo.bench.study.report import write_report
@@ -22,6 +24,13 @@ from epfv2_zoo.bench.study.runner import execute, train_and_evaluate
 
 HELP = ("The paper's Tables 1 and 2 in miniature on the synthetic rig (EPFv2 against EPFv1 and the EgoBody3M LSTM, "
         "components, ALS, sequence length) beside the paper.")
+GRAMMAR = {"device": "where every run trains and tests: auto (default: the first CUDA GPU when there is one, else the "
+                     "CPU), cpu, cuda or cuda:N",
+           "quiet": "no per-run progress lines on stderr and no Lightning step bar (the report is printed all the "
+                    "same)"}
+#: Old flags of this benchmark that became a shared one: old flag -> (the shared flag's ``GRAMMAR`` key, old value ->
+#: new value); ``--accelerator`` took Lightning's names.
+OLD_SPELLINGS = {"--accelerator": ("device", {"cpu": "cpu", "gpu": "cuda", "cuda": "cuda", "auto": "auto"})}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,7 +44,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "runs/synthetic_heatmap/checkpoints/last.ckpt, written by `epfv2 fit --config "
                              "synthetic_heatmap`)")
     parser.add_argument("--report-only", action="store_true", help="only rebuild the report from finished runs")
-    parser.add_argument("--accelerator", default="cpu", help="Lightning accelerator of every run (cpu, gpu, auto)")
     parser.add_argument("--threads", type=int, default=None,
                         help="torch CPU threads of this process (two 1-thread processes on different --seeds train "
                              "~1.4x faster in total than one 2-thread process on 2 cores)")
@@ -82,13 +90,8 @@ def run(args: argparse.Namespace) -> int:
             if path.exists():
                 results.setdefault(spec.variant, []).append(json.loads(path.read_text()))
     else:
-        results = execute(study, args.out, functools.partial(train_and_evaluate, accelerator=args.accelerator))
+        runner = functools.partial(train_and_evaluate, device=args.device, progress=not args.quiet)
+        results = execute(study, args.out, runner, log=progress_log(args.quiet))
     write_report(study, results, args.out)
     print((Path(args.out) / "results.md").read_text())
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="benchmarks/ablations.py", description=HELP)
-    add_arguments(parser)
-    return run(parser.parse_args(argv))

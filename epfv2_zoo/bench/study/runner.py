@@ -93,11 +93,25 @@ def execute(study: Study, out: str | Path, runner: Runner | None = None,
 
 
 # ------------------------------------------------------------------------------------------------ the runner
-def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, float]:
+def lightning_device(device: Any) -> tuple[str, int | list[int]]:
+    """Lightning's ``(accelerator, devices)`` for a ``torch.device`` (or its name): ``("cpu", 1)`` or ``("gpu",
+    [index])``."""
+    import torch
+
+    device = torch.device(device)
+    if device.type == "cpu":
+        return "cpu", 1
+    if device.type == "cuda":
+        return "gpu", [device.index or 0]
+    raise ValueError(f"the ablation runs train on the CPU or a CUDA GPU, not on {device}")
+
+
+def train_and_evaluate(spec: RunSpec, device: Any = "cpu", progress: bool = True) -> dict[str, float]:
     """Train ``spec`` with a Lightning ``Trainer`` on the synthetic rig and evaluate on its test split (cm).
 
     Publishes the trained model to ``spec.publish_dir`` when set (written to a temporary folder, then renamed).
-    ``accelerator`` is Lightning's (``cpu``, ``gpu``, ``auto``); it is not part of the run spec.
+    ``device`` (a ``torch.device`` or its name, ``cpu``, ``cuda`` or ``cuda:N``) is where it trains and tests; it is not
+    part of the run spec. ``progress``: Lightning's step progress bar.
     """
     import lightning as L
 
@@ -128,8 +142,9 @@ def train_and_evaluate(spec: RunSpec, accelerator: str = "cpu") -> dict[str, flo
         module = EPFv2Supervised(**kwargs)
         dm = shared(config=data, batch_size=spec.batch_size)
     # each run shows Lightning's step progress bar (runs take minutes); the study logs one line per run around it
-    trainer_kwargs = dict(accelerator=accelerator, devices=1, logger=False, enable_checkpointing=False,
-                          enable_progress_bar=True, enable_model_summary=False, num_sanity_val_steps=0)
+    accelerator, devices = lightning_device(device)
+    trainer_kwargs = dict(accelerator=accelerator, devices=devices, logger=False, enable_checkpointing=False,
+                          enable_progress_bar=progress, enable_model_summary=False, num_sanity_val_steps=0)
     trainer = L.Trainer(max_steps=spec.steps, max_epochs=-1, limit_val_batches=0, gradient_clip_val=1.0,
                         deterministic=True if accelerator == "cpu" else "warn", **trainer_kwargs)
     trainer.fit(module, datamodule=dm)
