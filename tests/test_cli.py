@@ -103,9 +103,12 @@ def test_image_size_fills_what_the_old_flags_leave_unset():
 
 #: The grammar every zoo command speaks: the flags each must show in its --help.
 GRAMMAR = {"demo": ("--model NAME", "--device", "--quiet"), "evaluate": ("--model NAME", "--device", "--quiet"),
-           "track": ("--model NAME", "--device", "--quiet"), "viz": ("--model NAME", "--device", "--video"),
-           "export": ("--model NAME", "--image-size H W"), "info": ("--model NAME", "--image-size H W", "--recipes"),
-           "synth": ("--image-size H W", "--quiet", "--split"), "calibrate": ("--camera-model", "--quiet")}
+           "track": ("--model NAME", "--device", "--quiet"),
+           "viz": ("--model NAME", "--device", "--quiet", "--video"),
+           "export": ("--model NAME", "--device", "--quiet", "--image-size H W"),
+           "info": ("--model NAME", "--device", "--quiet", "--image-size H W", "--recipes"),
+           "synth": ("--image-size H W", "--quiet", "--split"), "calibrate": ("--camera-model", "--quiet"),
+           "publish": ("--quiet", "no --device")}
 
 
 @pytest.mark.parametrize("command", sorted(GRAMMAR))
