@@ -161,7 +161,7 @@ class HeatmapPretrain(FusedAwareClipping, L.LightningModule):
         cfg = get_config(arch, **(overrides or {}))
         self.arch = arch
         self.backbone_config: BackboneConfig = cfg.backbone
-        self.image_size = tuple(cfg.image_size)
+        self._image_size: tuple[int, int] = tuple(cfg.image_size)
         self.heatmap_size = tuple(heatmap_size) if heatmap_size is not None else (
             self.image_size[0] // 4, self.image_size[1] // 4)
         if len(self.heatmap_size) != 2 or min(self.heatmap_size) < 1:
@@ -183,6 +183,11 @@ class HeatmapPretrain(FusedAwareClipping, L.LightningModule):
         self._val_sum = torch.zeros((), dtype=torch.float64)
         self._val_count = torch.zeros((), dtype=torch.float64)
         self.last_metrics: dict[str, float] = {}
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """The backbone's input size ``(H, W)`` (the architecture's ``image_size``), which the CLI gives the DataModule."""
+        return self._image_size
 
     # ------------------------------------------------------------------------------------------------- model
     def forward(self, images: Tensor) -> Tensor:

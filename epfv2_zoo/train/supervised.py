@@ -204,6 +204,12 @@ class EPFv2Supervised(FusedAwareClipping, L.LightningModule):
 
         return adapt_to_config(load(init_from), get_config(arch, **overrides)).train()
 
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """The network's input size ``(H, W)`` (its config's ``image_size``): the size of every view, which the CLI
+        gives the DataModule (:mod:`epfv2_zoo.train.cli`)."""
+        return tuple(self.model.cfg.image_size)
+
     def train(self, mode: bool = True) -> "EPFv2Supervised":
         """Lightning's train/eval switch; BatchNorm layers whose parameters are all frozen stay in eval mode, so a
         frozen part keeps its running statistics too (they are weights as much as the affine ones)."""
