@@ -46,6 +46,7 @@ from epfv2_zoo.body import EGO4VIEW_SKELETON
 from epfv2_zoo.data.batch import EgoBatch
 from epfv2_zoo.data.folder import SkippingDataset
 from epfv2_zoo.data.image_io import FitMode, fit_image, fit_rig, read_image
+from epfv2_zoo.data.input_size import as_size, required_image_size
 from epfv2_zoo.geometry.cameras.ocam import ocam_params_from_json
 from epfv2_zoo.geometry.rig import CameraSpec, Rig, project_to_views
 from epfv2_zoo.geometry.transforms import invert_transform, make_transform
@@ -68,7 +69,8 @@ class Ego4ViewConfig:
         calibration_dir: folder with ``camera_<name>.json`` OCamCalib files for the four cameras.
         split: which list file to read.
         characters: explicit character folders (overrides the split file).
-        image_size: common input size ``(H, W)``.
+        image_size: common input size ``(H, W)``: the model's. ``None`` (the default): the DataModule's, which
+            ``epfv2 fit`` takes from the model (:mod:`epfv2_zoo.data.input_size`).
         resize_mode: ``"resize"`` or ``"pad"``.
         use_affine: apply the calibration's affine (EgoRear ignores it: default False).
         on_error: ``"raise"`` or ``"skip"`` (logged).
@@ -78,7 +80,7 @@ class Ego4ViewConfig:
     calibration_dir: str
     split: Literal["train", "validation", "test"] = "train"
     characters: list[str] | None = None
-    image_size: tuple[int, int] = (256, 256)
+    image_size: tuple[int, int] | None = None
     resize_mode: FitMode = "resize"
     use_affine: bool = False
     on_error: Literal["raise", "skip"] = "raise"
@@ -88,6 +90,7 @@ class Ego4ViewConfig:
             raise ValueError(f"split must be 'train', 'validation' or 'test', got {self.split!r}")
         if self.on_error not in ("raise", "skip"):
             raise ValueError(f"on_error must be 'raise' or 'skip', got {self.on_error!r}")
+        self.image_size = as_size(self.image_size)
 
 
 def default_headset_from_camera(name: str) -> Tensor:
@@ -139,11 +142,12 @@ class Ego4ViewDataset(SkippingDataset):
     """
 
     def __init__(self, cfg: Ego4ViewConfig) -> None:
+        size = required_image_size(cfg)  # the model's input size; before any file is read
         self._init_policy(cfg.on_error)
         self.cfg = cfg
         self.root = Path(cfg.root)
         self.native_rig = load_ego4view_rig(cfg.calibration_dir, cfg.use_affine)
-        self.plans, self.rig = fit_rig(self.native_rig, cfg.image_size, cfg.resize_mode)
+        self.plans, self.rig = fit_rig(self.native_rig, size, cfg.resize_mode)
         self._rig_batch = self.rig.to_batch(1, dtype=torch.float64)
         self.frames = self._index()
 

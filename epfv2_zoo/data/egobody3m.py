@@ -47,6 +47,7 @@ from epfv2_zoo.data.batch import EgoBatch
 from epfv2_zoo.data.egobody3m_meta import EGOBODY3M_NUM_JOINTS, EgoBody3MFrame, read_frame
 from epfv2_zoo.data.folder import SkippingDataset
 from epfv2_zoo.data.image_io import FitMode, fit_image, fit_rig, read_image
+from epfv2_zoo.data.input_size import as_size, required_image_size
 from epfv2_zoo.geometry.rig import Rig
 from epfv2_zoo.geometry.transforms import apply_transform, invert_transform
 
@@ -73,7 +74,8 @@ class EgoBody3MConfig:
         annotation_levels_allowed: ``annotation_level`` values whose labels count (others: see module doc).
         min_valid_frames: drop clips with fewer frames whose annotation level is allowed (> 0 reads every
             frame JSON while indexing; the default 0 keeps indexing to directory listings).
-        image_size: common input size ``(H, W)`` of every view.
+        image_size: common input size ``(H, W)`` of every view: the model's. ``None`` (the default): the
+            DataModule's, which ``epfv2 fit`` takes from the model (:mod:`epfv2_zoo.data.input_size`).
         resize_mode: ``"resize"`` (stretch per axis) or ``"pad"`` (keep aspect, zero-pad).
         on_error: ``"raise"`` or ``"skip"`` (logged) on bad input.
     """
@@ -87,7 +89,7 @@ class EgoBody3MConfig:
     stride: int | None = None
     annotation_levels_allowed: tuple[int, ...] = (0,)
     min_valid_frames: int = 0
-    image_size: tuple[int, int] = (256, 256)
+    image_size: tuple[int, int] | None = None
     resize_mode: FitMode = "resize"
     on_error: Literal["raise", "skip"] = "raise"
 
@@ -102,8 +104,7 @@ class EgoBody3MConfig:
             raise ValueError(f"on_error must be 'raise' or 'skip', got {self.on_error!r}")
         if self.resize_mode not in ("resize", "pad"):
             raise ValueError(f"resize_mode must be 'resize' or 'pad', got {self.resize_mode!r}")
-        if len(self.image_size) != 2 or min(self.image_size) <= 0:
-            raise ValueError(f"image_size must be (H, W) with positive entries, got {self.image_size!r}")
+        self.image_size = as_size(self.image_size)
         if self.sequences is None and self.splits_file is None:
             raise ValueError("EgoBody3MConfig needs splits_file (with split) or an explicit sequences list")
         self.annotation_levels_allowed = tuple(int(a) for a in self.annotation_levels_allowed)
@@ -158,6 +159,7 @@ class EgoBody3MDataset(SkippingDataset):
     """
 
     def __init__(self, cfg: EgoBody3MConfig) -> None:
+        size = required_image_size(cfg)  # the model's input size; before any file is read
         self._init_policy(cfg.on_error)
         self.cfg = cfg
         self.root = Path(cfg.root)
@@ -165,7 +167,7 @@ class EgoBody3MDataset(SkippingDataset):
         # View k is cam{k} of the rig file: EgoBody3M has 4; another headset recorded in the same layout (the
         # fine-tuning recipe's data) has as many as its rig file lists.
         self.native_rig = native
-        self.plans, self.rig = fit_rig(native, cfg.image_size, cfg.resize_mode)
+        self.plans, self.rig = fit_rig(native, size, cfg.resize_mode)
         self._rig_batch = self.rig.to_batch(1)
         self.clips = self._index()
 

@@ -33,6 +33,7 @@ from torch.utils.data import Dataset
 
 from epfv2_zoo.data.batch import EgoBatch
 from epfv2_zoo.data.image_io import FitMode, fit_image, fit_rig, read_image
+from epfv2_zoo.data.input_size import as_size, required_image_size
 from epfv2_zoo.geometry.rig import Rig
 from epfv2_zoo.geometry.transforms import check_rigid
 
@@ -112,7 +113,9 @@ class FrameFolderConfig:
         pattern: image file name with ``{frame}`` and ``{view}`` placeholders.
         poses_file: optional JSON of ``world_from_headset`` per sequence and frame (module docstring).
         clip_len: frames per clip ``T``; stride: frames between clip starts (``None``: ``clip_len``).
-        image_size: common input size ``(H, W)``; resize_mode: ``"resize"`` or ``"pad"``.
+        image_size: common input size ``(H, W)``: the model's (``None``, the default: the DataModule's, which
+            ``epfv2 fit`` takes from the model; :mod:`epfv2_zoo.data.input_size`); resize_mode: ``"resize"`` or
+            ``"pad"``.
         on_error: ``"raise"`` or ``"skip"`` (logged).
     """
 
@@ -122,7 +125,7 @@ class FrameFolderConfig:
     poses_file: str | None = None
     clip_len: int = 1
     stride: int | None = None
-    image_size: tuple[int, int] = (256, 256)
+    image_size: tuple[int, int] | None = None
     resize_mode: FitMode = "resize"
     on_error: OnError = "raise"
 
@@ -131,6 +134,7 @@ class FrameFolderConfig:
             raise ValueError(f"pattern must contain {{frame}} and {{view}}, got {self.pattern!r}")
         if self.clip_len < 1 or (self.stride is not None and self.stride < 1):
             raise ValueError(f"clip_len and stride must be >= 1, got {self.clip_len}, {self.stride}")
+        self.image_size = as_size(self.image_size)
 
 
 def _pattern_regex(pattern: str, view: int) -> re.Pattern[str]:
@@ -144,12 +148,13 @@ class FrameFolderDataset(SkippingDataset):
     """Unlabeled clips from a plain folder of multi-view frames (module docstring); ``B = 1`` samples."""
 
     def __init__(self, cfg: FrameFolderConfig) -> None:
+        size = required_image_size(cfg)  # the model's input size; before any file is read
         self._init_policy(cfg.on_error)
         self.cfg = cfg
         self.root = Path(cfg.root)
         native = Rig.load(cfg.rig_file)
         self.native_rig = native
-        self.plans, self.rig = fit_rig(native, cfg.image_size, cfg.resize_mode)
+        self.plans, self.rig = fit_rig(native, size, cfg.resize_mode)
         self.poses = self._read_poses() if cfg.poses_file else None
         self.clips: list[tuple[str, tuple[str, ...], tuple[int, ...]]] = []
         self._index()

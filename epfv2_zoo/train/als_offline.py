@@ -17,7 +17,7 @@ from lightning.pytorch.utilities import CombinedLoader
 from epfv2_zoo.data.augment import AugmentConfig, strong_pipeline
 from epfv2_zoo.data.pseudo_labels import PseudoLabeledClip, PseudoLabelShards, collate_pseudo_labeled
 from epfv2_zoo.train.als import semi_supervised_objective
-from epfv2_zoo.train.data import SyntheticALSDataModule, limit_dataset, run_seed
+from epfv2_zoo.train.data import SyntheticALSDataModule, check_shard_size, limit_dataset, model_image_size, run_seed
 from epfv2_zoo.train.supervised import EPFv2Supervised, label_mask
 
 Tensor = torch.Tensor
@@ -70,8 +70,9 @@ class OfflineALSDataModule(SyntheticALSDataModule):
     """Labeled synthetic clips plus the clips of a pseudo-label folder.
 
     All :class:`SyntheticALSDataModule` arguments apply (the unlabeled split is not read: the pseudo-label folder holds
-    its clips). Training batches are ``{"labeled": EgoBatch, "unlabeled": PseudoLabeledClip}``, cycling the shorter
-    stream (``max_size_cycle``); the pseudo-labeled stream is litdata's, shuffled by the run's seed.
+    its clips, at the size its manifest records, checked against ``image_size``, the model's). Training batches are
+    ``{"labeled": EgoBatch, "unlabeled": PseudoLabeledClip}``, cycling the shorter stream (``max_size_cycle``); the
+    pseudo-labeled stream is litdata's, shuffled by the run's seed.
 
     Args:
         shard_dir: the folder :class:`~epfv2_zoo.train.pseudo_label_writer.PseudoLabelWriter` wrote (merged).
@@ -82,7 +83,8 @@ class OfflineALSDataModule(SyntheticALSDataModule):
         self.shard_dir = shard_dir
 
     def pseudo_labeled(self, shuffle: bool = True) -> PseudoLabelShards:
-        return PseudoLabelShards(self.shard_dir, shuffle=shuffle, seed=run_seed())
+        return check_shard_size(PseudoLabelShards(self.shard_dir, shuffle=shuffle, seed=run_seed()),
+                                model_image_size(self), self.shard_dir)
 
     def train_dataloader(self) -> CombinedLoader:
         from epfv2_zoo.train.streaming import ResumableStreamingDataLoader

@@ -7,6 +7,13 @@
 * :class:`Ego4ViewDataModule` — Ego4View-Syn, for the single-frame variant;
 * :class:`ShardDataModule` / :class:`ShardALSDataModule` — litdata shards written by ``epfv2 prepare`` from any of
   the above (streamed, sharded per node / rank / worker, resumable mid-epoch).
+
+Every DataModule takes ``image_size``, the ``(H, W)`` of every view: the model's input size, which ``epfv2 fit`` gives
+it (``data.init_args.image_size`` is linked to the model's ``image_size``, :mod:`epfv2_zoo.train.cli`), so a recipe
+states the size once, on the model. ``None`` means the model's under any Trainer too (a plain LightningCLI, or
+``trainer.fit(model, datamodule)``): a dataset is built at the ``image_size`` of the LightningModule the trainer runs
+(:func:`model_image_size`). The dataset configs leave theirs ``None`` ("the DataModule's"); one that states another
+size, or no size anywhere, is a ValueError (:mod:`epfv2_zoo.data.input_size`).
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from epfv2_zoo.data.batch import collate_batches
 from epfv2_zoo.data.ego4view import Ego4ViewConfig, Ego4ViewDataset
 from epfv2_zoo.data.egobody3m import EgoBody3MConfig, EgoBody3MDataset
 from epfv2_zoo.data.folder import FrameFolderConfig, FrameFolderDataset, UnlabeledView
+from epfv2_zoo.data.input_size import as_size, required_image_size, with_image_size
 from epfv2_zoo.data.shards import EgoShardDataset, shard_rig
 from epfv2_zoo.data.synthetic import SyntheticConfig, SyntheticEgoDataset
 from epfv2_zoo.geometry.rig import Rig
@@ -66,12 +74,34 @@ def run_seed() -> int:
     return int(os.environ.get("PL_GLOBAL_SEED", 0))
 
 
+def model_image_size(datamodule: L.LightningDataModule) -> tuple[int, int] | None:
+    """The DataModule's ``image_size``; when None, the ``image_size`` of the LightningModule its trainer runs (None when
+    it is attached to no trainer, or the module has no ``image_size``)."""
+    if getattr(datamodule, "image_size", None) is not None:
+        return datamodule.image_size
+    trainer = getattr(datamodule, "trainer", None)
+    module = getattr(trainer, "lightning_module", None) if trainer is not None else None
+    return as_size(getattr(module, "image_size", None))
+
+
 class _EgoDataModule(L.LightningDataModule):
-    def __init__(self, batch_size: int = 4, num_workers: int = 0, eval_batch_size: int | None = None) -> None:
+    def __init__(self, batch_size: int = 4, num_workers: int = 0, eval_batch_size: int | None = None,
+                 image_size: tuple[int, int] | None = None) -> None:
         super().__init__()
         self.batch_size = batch_size
         self.eval_batch_size = eval_batch_size or batch_size
         self.num_workers = num_workers
+        self.image_size = as_size(image_size)
+
+    def _sized(self, cfg):
+        """A dataset config at this DataModule's ``image_size`` (module docstring; ValueError on a second size)."""
+        return with_image_size(cfg, self.image_size, type(self).__name__)
+
+    def _build(self, dataset_cls: type, cfg, *args) -> Dataset:
+        owner = type(self).__name__
+        cfg = with_image_size(cfg, model_image_size(self), owner)  # None: the trained model's (module docstring)
+        required_image_size(cfg, owner=owner)  # says what to set when no size is given
+        return dataset_cls(cfg, *args)
 
     def _loader(self, dataset: Dataset, shuffle: bool, batch_size: int | None = None) -> DataLoader:
         sampler = EpochSeededSampler(len(dataset), seed=run_seed()) if shuffle else None
@@ -84,17 +114,19 @@ class SyntheticDataModule(_EgoDataModule):
     """Clips from the synthetic rig.
 
     Args:
-        config: the synthetic data (image size, clip length, sequences per split, rig, domain, seed).
+        config: the synthetic data (clip length, sequences per split, rig, domain, seed); its ``image_size`` is best
+            left unset (None: this DataModule's).
         train_split / val_split / test_split / predict_split: split names of ``SyntheticEgoDataset``.
         max_train_clips / max_eval_clips: use at most this many clips (spread evenly); for smoke runs.
+        image_size: ``(H, W)`` of every view, the model's input size (``epfv2 fit`` sets it from the model).
     """
 
     def __init__(self, config: SyntheticConfig | None = None, train_split: str = "train", val_split: str = "val",
                  test_split: str = "test", predict_split: str = "test", batch_size: int = 4,
                  eval_batch_size: int | None = None, num_workers: int = 0, max_train_clips: int | None = None,
-                 max_eval_clips: int | None = None) -> None:
-        super().__init__(batch_size, num_workers, eval_batch_size)
-        self.config = config or SyntheticConfig()
+                 max_eval_clips: int | None = None, image_size: tuple[int, int] | None = None) -> None:
+        super().__init__(batch_size, num_workers, eval_batch_size, image_size)
+        self.config = self._sized(config or SyntheticConfig())
         self.splits = {"train": train_split, "val": val_split, "test": test_split, "predict": predict_split}
         self.max_train_clips, self.max_eval_clips = max_train_clips, max_eval_clips
         self._datasets: dict[str, SyntheticEgoDataset] = {}
@@ -102,7 +134,7 @@ class SyntheticDataModule(_EgoDataModule):
     def dataset(self, stage: str) -> SyntheticEgoDataset:
         split = self.splits[stage]
         if split not in self._datasets:
-            self._datasets[split] = SyntheticEgoDataset(self.config, split)
+            self._datasets[split] = self._build(SyntheticEgoDataset, self.config, split)
         return self._datasets[split]
 
     @property
@@ -148,9 +180,10 @@ class _StagedDataModule(_EgoDataModule):
 
     dataset_cls: type
 
-    def __init__(self, configs: dict, batch_size: int, eval_batch_size: int | None, num_workers: int) -> None:
-        super().__init__(batch_size, num_workers, eval_batch_size)
-        self.configs = configs
+    def __init__(self, configs: dict, batch_size: int, eval_batch_size: int | None, num_workers: int,
+                 image_size: tuple[int, int] | None = None) -> None:
+        super().__init__(batch_size, num_workers, eval_batch_size, image_size)
+        self.configs = {stage: self._sized(cfg) for stage, cfg in configs.items()}
         self._datasets: dict[str, Dataset] = {}
 
     def dataset(self, stage: str) -> Dataset:
@@ -158,7 +191,7 @@ class _StagedDataModule(_EgoDataModule):
         if cfg is None:
             raise ValueError(f"{type(self).__name__} has no {stage!r} config")
         if stage not in self._datasets:
-            self._datasets[stage] = self.dataset_cls(cfg)
+            self._datasets[stage] = self._build(self.dataset_cls, cfg)
         return self._datasets[stage]
 
     @property
@@ -182,27 +215,31 @@ class _StagedDataModule(_EgoDataModule):
 
 
 class EgoBody3MDataModule(_StagedDataModule):
-    """The real EgoBody3M layout (``epfv2_zoo.data.egobody3m``); one config per stage, None to skip a stage."""
+    """The real EgoBody3M layout (``epfv2_zoo.data.egobody3m``); one config per stage, None to skip a stage.
+    ``image_size``: every view's ``(H, W)``, the model's input size (``epfv2 fit`` sets it from the model)."""
 
     dataset_cls = EgoBody3MDataset
 
     def __init__(self, train: EgoBody3MConfig | None = None, val: EgoBody3MConfig | None = None,
                  test: EgoBody3MConfig | None = None, predict: EgoBody3MConfig | None = None, batch_size: int = 16,
-                 eval_batch_size: int | None = None, num_workers: int = 4) -> None:
+                 eval_batch_size: int | None = None, num_workers: int = 4,
+                 image_size: tuple[int, int] | None = None) -> None:
         super().__init__({"train": train, "val": val, "test": test, "predict": predict}, batch_size, eval_batch_size,
-                         num_workers)
+                         num_workers, image_size)
 
 
 class Ego4ViewDataModule(_StagedDataModule):
-    """Ego4View-Syn (``epfv2_zoo.data.ego4view``): single RGB frames from 4 fisheye views, 16 joints."""
+    """Ego4View-Syn (``epfv2_zoo.data.ego4view``): single RGB frames from 4 fisheye views, 16 joints.
+    ``image_size``: every view's ``(H, W)``, the model's input size (``epfv2 fit`` sets it from the model)."""
 
     dataset_cls = Ego4ViewDataset
 
     def __init__(self, train: Ego4ViewConfig | None = None, val: Ego4ViewConfig | None = None,
                  test: Ego4ViewConfig | None = None, predict: Ego4ViewConfig | None = None, batch_size: int = 32,
-                 eval_batch_size: int | None = None, num_workers: int = 4) -> None:
+                 eval_batch_size: int | None = None, num_workers: int = 4,
+                 image_size: tuple[int, int] | None = None) -> None:
         super().__init__({"train": train, "val": val, "test": test, "predict": predict}, batch_size, eval_batch_size,
-                         num_workers)
+                         num_workers, image_size)
 
 
 class EgoBody3MALSDataModule(EgoBody3MDataModule):
@@ -213,16 +250,27 @@ class EgoBody3MALSDataModule(EgoBody3MDataModule):
 
     def __init__(self, unlabeled: FrameFolderConfig, unlabeled_batch_size: int | None = None, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.unlabeled_config = unlabeled
+        self.unlabeled_config = self._sized(unlabeled)
         self.unlabeled_batch_size = unlabeled_batch_size or self.batch_size
         self._unlabeled: Dataset | None = None
 
     def train_dataloader(self):
         if self._unlabeled is None:
-            self._unlabeled = UnlabeledView(FrameFolderDataset(self.unlabeled_config))
+            self._unlabeled = UnlabeledView(self._build(FrameFolderDataset, self.unlabeled_config))
         labeled = self._loader(self.dataset("train"), shuffle=True)
         unlabeled = self._loader(self._unlabeled, True, self.unlabeled_batch_size)
         return CombinedLoader({"labeled": labeled, "unlabeled": unlabeled}, mode="max_size_cycle")
+
+
+def check_shard_size(dataset: EgoShardDataset, image_size: tuple[int, int] | None, folder: str) -> EgoShardDataset:
+    """``dataset``, after checking that its shards hold views of ``image_size`` (the model's; None: not given), as its
+    manifest records (a remote folder has none read: the model's input validation checks its first batch)."""
+    manifest = dataset.manifest
+    if image_size is not None and manifest is not None and tuple(manifest.image_size) != tuple(image_size):
+        raise ValueError(f"the shards in {folder} hold views of {list(manifest.image_size)}, the model takes "
+                         f"{list(image_size)}: write them again at the model's size (`epfv2 prepare ... --image-size "
+                         f"{image_size[0]} {image_size[1]}`) or train the model at theirs")
+    return dataset
 
 
 class ShardDataModule(L.LightningDataModule):
@@ -245,13 +293,20 @@ class ShardDataModule(L.LightningDataModule):
         drop_last: litdata's; None is its default (True under DDP, so every rank runs the same number of steps;
             False on one process, so an epoch is every clip once).
         cache_dir / max_cache_size: where litdata caches chunks of a remote folder, and how much.
+        image_size: the model's input size ``(H, W)`` (``epfv2 fit`` sets it from the model; None: the size of the
+            model the trainer runs, :func:`model_image_size`). The shards were written at a fixed size (``epfv2
+            prepare --image-size``): a local folder whose manifest records another size is a ValueError when its
+            dataset is built; a remote folder (no manifest read) is checked by the model's input validation on the
+            first batch (:mod:`epfv2_zoo.models.validation`).
     """
 
     def __init__(self, train: str | None = None, val: str | None = None, test: str | None = None,
                  predict: str | None = None, batch_size: int = 16, eval_batch_size: int | None = None,
                  num_workers: int = 4, pin_memory: bool | None = None, drop_last: bool | None = None,
-                 cache_dir: str | None = None, max_cache_size: str = "100GB") -> None:
+                 cache_dir: str | None = None, max_cache_size: str = "100GB",
+                 image_size: tuple[int, int] | None = None) -> None:
         super().__init__()
+        self.image_size = as_size(image_size)
         self.folders = {"train": train, "val": val, "test": test, "predict": predict}
         self.batch_size, self.eval_batch_size = batch_size, eval_batch_size or batch_size
         self.num_workers = num_workers
@@ -263,9 +318,10 @@ class ShardDataModule(L.LightningDataModule):
         folder = self.folders.get(stage)
         if folder is None:
             raise ValueError(f"{type(self).__name__} has no {stage!r} shard folder")
-        return EgoShardDataset(folder, shuffle=shuffle, seed=run_seed(), drop_last=self.drop_last if shuffle else False,
-                               without_labels=without_labels, cache_dir=self.cache_dir,
-                               max_cache_size=self.max_cache_size)
+        return check_shard_size(EgoShardDataset(folder, shuffle=shuffle, seed=run_seed(),
+                                                drop_last=self.drop_last if shuffle else False,
+                                                without_labels=without_labels, cache_dir=self.cache_dir,
+                                                max_cache_size=self.max_cache_size), model_image_size(self), folder)
 
     @property
     def default_rig(self) -> Rig | None:

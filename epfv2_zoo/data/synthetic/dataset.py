@@ -38,16 +38,16 @@ import torch
 from torch.utils.data import Dataset
 
 from epfv2_zoo.data.batch import EgoBatch
+from epfv2_zoo.data.input_size import as_size, required_image_size
 from epfv2_zoo.data.synthetic.asf_amc import CMU_FPS
 from epfv2_zoo.data.synthetic.headset import headset_pose
 from epfv2_zoo.data.synthetic.mocap import find_motion_files, motion_library
 from epfv2_zoo.data.synthetic.motion import ACTIVITIES, Motion, all_kinds, generate_motion
 from epfv2_zoo.data.synthetic.motion_layers import LayerConfig
-from epfv2_zoo.data.synthetic.rigs import EGOBODY3M_LIKE_RIG, HEADSET_B_RIG, get_mount, get_rig
+from epfv2_zoo.data.synthetic.rigs import EGOBODY3M_LIKE_RIG, HEADSET_B_RIG, get_mount, get_rig, rig_name
 from epfv2_zoo.data.synthetic.scene import get_style, sample_scene
 from epfv2_zoo.data.synthetic.sequence import render_motion
 from epfv2_zoo.data.synthetic.subject import Subject, sample_subject
-from epfv2_zoo.geometry.named_rigs import DEFAULT_IMAGE_SIZE
 from epfv2_zoo.geometry.transforms import apply_transform, invert_transform
 
 #: Split names; each split's seed code is its position (new splits go at the end, so older splits keep their data).
@@ -64,7 +64,9 @@ class SyntheticConfig:
     """Synthetic data settings.
 
     Attributes:
-        image_size: ``(H, W)`` of every view (the paper's EgoBody3M setting is ``(256, 320)``).
+        image_size: ``(H, W)`` of every view: the model's input size (the paper's EgoBody3M setting is
+            ``(256, 320)``). ``None`` (the default): the DataModule's, which ``epfv2 fit`` takes from the model
+            (:mod:`epfv2_zoo.data.input_size`); a dataset built from a config without a size is a ValueError.
         clip_len: frames per clip T.
         stride: frames between consecutive clip starts.
         sequence_length: frames per rendered sequence (>= clip_len).
@@ -90,7 +92,7 @@ class SyntheticConfig:
         cache: keep rendered sequences in memory (module docstring).
     """
 
-    image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE
+    image_size: tuple[int, int] | None = None
     clip_len: int = 16
     stride: int = 8
     sequence_length: int = 150
@@ -118,7 +120,7 @@ class SyntheticConfig:
     amc_fps: float = CMU_FPS
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "image_size", tuple(int(s) for s in self.image_size))
+        object.__setattr__(self, "image_size", as_size(self.image_size))
         object.__setattr__(self, "held_out_kinds", tuple(self.held_out_kinds))
         object.__setattr__(self, "motion_splits", tuple(self.motion_splits))
         if not 0.0 <= self.motion_ratio <= 1.0:
@@ -145,7 +147,10 @@ class SyntheticConfig:
         for split in SPLITS:
             if self.num_sequences(split) < 0:
                 raise ValueError(f"{split}_sequences must be >= 0")
-        get_rig(self.rig, self.image_size, self.channels)  # validates rig name, size and channels
+        if self.image_size is not None:
+            get_rig(self.rig, self.image_size, self.channels)  # validates rig name, size and channels
+        else:
+            rig_name(self.rig)  # the rig at its size is checked once the config has one (the model's)
         get_mount(self.headset_b_mount)
         get_style(self.domain)
 
@@ -221,7 +226,7 @@ class SyntheticEgoDataset(Dataset):
         _check_split(split)
         self.cfg = cfg
         self.split = split
-        self.rig = get_rig(cfg.rig_name(split), cfg.image_size, cfg.channels)
+        self.rig = get_rig(cfg.rig_name(split), required_image_size(cfg), cfg.channels)
         self.mount = get_mount(cfg.mount_name(split))
         self.style = get_style(cfg.domain_of(split))
         n = cfg.num_sequences(split)
