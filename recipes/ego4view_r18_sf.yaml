@@ -7,7 +7,8 @@ base:                              # merged first (epfv2_zoo/recipes/__init__.py
 model:
   class_path: epfv2_zoo.train.supervised.EPFv2Supervised
   init_args:
-    arch: epfv2-r18-sf             # image query, temporal off, 1 + 2 layers, kpt head, 16 joints, RGB
+    arch: epfv2-r18-sf             # image query, temporal off, 1 + 2 layers, kpt head, 16 joints, RGB, 256x256:
+                                   # the 872x872 fisheye images are resized to it (calibration updated)
     overrides: {}
     metric_units: mm               # Ego4View reports MPJPE / PA-MPJPE in mm
     loss:
@@ -27,14 +28,11 @@ data:
       root: data/ego4view_syn      # holds train.txt / validation.txt / test.txt and the character folders
       calibration_dir: data/ego4view_syn/calibration   # camera_<name>.json OCamCalib files
       split: train
-      image_size: [256, 256]       # the 872x872 fisheye images resized (calibration updated)
     val:
       root: data/ego4view_syn
       calibration_dir: data/ego4view_syn/calibration
       split: validation
-      image_size: [256, 256]
     test:
       root: data/ego4view_syn
       calibration_dir: data/ego4view_syn/calibration
       split: test
-      image_size: [256, 256]

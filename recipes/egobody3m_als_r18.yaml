@@ -31,7 +31,6 @@ data:
       splits_file: data/egobody3m_splits.json
       clip_len: 16
       stride: 8
-      image_size: [256, 320]
     val:
       root: data/egobody3m
       rig_file: data/egobody3m_rig.json
@@ -39,10 +38,8 @@ data:
       splits_file: data/egobody3m_splits.json
       clip_len: 16
       stride: 16
-      image_size: [256, 320]
     unlabeled:
       root: data/unlabeled         # <seq>/<frame>_cam{view}.jpg from the same headset
       rig_file: data/egobody3m_rig.json
       poses_file: data/unlabeled/poses.json   # world_from_headset per frame (the headset query needs it)
       clip_len: 16
-      image_size: [256, 320]

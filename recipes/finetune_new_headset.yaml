@@ -35,10 +35,8 @@ data:
       rig_file: data/my_headset_rig.yaml
       sequences: null              # null: every sequence folder under root (or list them)
       clip_len: 16
-      image_size: [256, 320]
     val:
       root: data/my_headset_val
       rig_file: data/my_headset_rig.yaml
       clip_len: 16
       stride: 16
-      image_size: [256, 320]

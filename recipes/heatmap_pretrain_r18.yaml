@@ -56,8 +56,8 @@ data:
       clip_len: 1                  # heatmaps are per frame: one frame per sample
       stride: null                 # null: every frame (stride = clip_len)
       annotation_levels_allowed: [0]  # frames with other levels keep their images but no label counts
-      image_size: [256, 320]       # (H, W) every view is fitted to; must equal the architecture's image_size
-      resize_mode: resize          # per-axis stretch of the 636x480 side and 1280x1024 front cameras
+      resize_mode: resize          # per-axis stretch of the 636x480 side and 1280x1024 front cameras to the model's
+                                   # input (256x320; `epfv2 fit` gives the data the model's size)
       on_error: raise              # a bad file stops the run with its name ("skip" logs it and goes on)
     val:
       root: data/egobody3m
@@ -67,7 +67,6 @@ data:
       clip_len: 1
       stride: 30                   # one frame in 30 (about one per second): validation in minutes
       annotation_levels_allowed: [0]
-      image_size: [256, 320]
       resize_mode: resize
       on_error: raise
     batch_size: 16                 # 16 clips x 1 frame x 4 views = 64 images per step (EPFv1 heatmap batch)

@@ -13,7 +13,7 @@ model:
   init_args:
     arch: epfv2-r18                # the student's registered architecture (epfv2 info --list)
     overrides:                     # config switches, "section__field": value
-      image_size: [128, 160]       # must equal the data's (and the teacher's) image_size
+      image_size: [128, 160]       # the input size, stated once: the data's (and the teacher's)
     lambda_1: 0.5                  # weight of the pseudo-labeled Eq. 12 loss (paper)
     lambda_2: 0.1                  # weight of the uncertainty distillation (paper); 0 = "w/o L_uncertainty"
     distill_representation: raw    # Eq. 13 on the raw 6-vectors (teacher and student share the head) or log_cholesky
@@ -28,7 +28,6 @@ data:
   init_args:
     shard_dir: runs/pseudo_labels  # what recipes/synthetic_pseudo_label.yaml wrote
     config:                        # the labeled clips (the pseudo-label folder holds the unlabeled ones)
-      image_size: [128, 160]       # (H, W) of every view
       clip_len: 16                 # frames per training clip (the r18 temporal window)
       stride: 16                   # frames between clip starts
       sequence_length: 160         # frames per synthetic sequence

@@ -34,7 +34,6 @@ data:
     unlabeled_split: unlabeled     # labels of this split are never exposed
     unlabeled_sequences: 16        # size of the unlabeled pool (the ALS scaling axis)
     config:
-      image_size: [96, 128]
       clip_len: 8
       stride: 4
       sequence_length: 96

@@ -38,7 +38,6 @@ data:
     val_split: headset_b_val     # 4 held-out headset-B sequences for choosing settings
     test_split: headset_b_test
     config:
-      image_size: [96, 128]
       clip_len: 8
       stride: 4
       sequence_length: 96

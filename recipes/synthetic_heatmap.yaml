@@ -14,7 +14,7 @@ model:
   class_path: epfv2_zoo.train.heatmap.HeatmapPretrain
   init_args:
     arch: epfv2-small              # registered architecture whose backbone is pre-trained (epfv2 info --list);
-                                   # its image_size (64x96) equals the data's
+                                   # its image_size (64x96) is the data's (the one input size)
     heatmap_size: [16, 24]         # (h, w) of every joint heatmap: a quarter of the input, as EPFv1
     sigma: 1.0                     # target Gaussian std, heatmap pixels
     loss_weight: 10.0              # MSE x 10 (EPFv1)
@@ -30,7 +30,6 @@ data:
   class_path: epfv2_zoo.train.data.SyntheticDataModule
   init_args:
     config:
-      image_size: [64, 96]         # (H, W) of every view
       clip_len: 1                  # frames per clip: heatmaps are per frame
       stride: 2                    # frames between clip starts
       sequence_length: 32          # frames per synthetic sequence

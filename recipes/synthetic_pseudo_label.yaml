@@ -21,14 +21,13 @@ model:
   init_args:
     arch: epfv2-r50                # the teacher's registered architecture (must match its published config.json)
     overrides:                     # config switches, "section__field": value (as the teacher was trained)
-      image_size: [128, 160]       # must equal the data's image_size
+      image_size: [128, 160]       # the input size, stated once: the data's (and the student's)
     init_from: null                # REQUIRED on the command line: zoo name, hf-hub:org/repo@rev or published folder
 data:
   class_path: epfv2_zoo.train.data.SyntheticDataModule
   init_args:
     predict_split: unlabeled       # the split the teacher labels (its items carry no labels)
     config:                        # must equal the student recipe's data.config (same clips, same sequence ids)
-      image_size: [128, 160]       # (H, W) of every view
       clip_len: 16                 # frames per clip: the r18/r50 temporal window
       stride: 16                   # clip starts every 16 frames: each frame labeled once, no overlap
       sequence_length: 160         # frames per synthetic sequence ((160 - 16) % 16 == 0: every frame is covered)

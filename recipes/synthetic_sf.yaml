@@ -27,7 +27,6 @@ data:
   class_path: epfv2_zoo.train.data.SyntheticDataModule
   init_args:
     config:
-      image_size: [96, 128]
       clip_len: 1                  # single frames
       stride: 2
       sequence_length: 96

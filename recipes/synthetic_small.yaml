@@ -31,7 +31,6 @@ model:
 data:
   init_args:
     config:
-      image_size: [64, 96]         # (H, W) of every rendered view (the epfv2-small input)
       stride: 8                    # frames between clip starts
       sequence_length: 32          # frames per synthetic sequence (30 fps)
       train_sequences: 96          # distinct subjects x motions (rendering is cheap; more of them generalise better)

@@ -11,7 +11,7 @@ model:
     arch: epfv2-tiny               # registered architecture (epfv2 info --list)
     overrides:                     # config switches, "section__field": value
       num_views: 4                 # the synthetic default rig has 4 cameras
-      image_size: [64, 96]
+      image_size: [64, 96]         # (H, W) of every view: the model's input, the data's too
     optim:
       lr: 0.001                    # AdamW learning rate
       weight_decay: 0.0005         # not applied to norms, biases, embeddings
@@ -21,7 +21,6 @@ data:
   class_path: epfv2_zoo.train.data.SyntheticDataModule
   init_args:
     config:
-      image_size: [64, 96]         # (H, W) of every view
       clip_len: 4                  # frames per training clip (the tiny model's window)
       stride: 4                    # frames between clip starts
       sequence_length: 40          # frames per synthetic sequence

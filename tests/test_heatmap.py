@@ -216,6 +216,7 @@ def test_r18_recipe_parses_and_matches_epfv1_settings(capsys):
     assert model["optim"]["weight_decay"] == 0.005 and model["loss_weight"] == 10.0
     assert data["batch_size"] * data["train"]["clip_len"] * 4 == 64  # 64 images per step, as EPFv1
     m = HeatmapPretrain(model["arch"], heatmap_size=tuple(model["heatmap_size"]))  # random init: no download
-    assert m.head.num_upsample == 3 and m.image_size == tuple(data["train"]["image_size"])
+    # the data states no size of its own: `epfv2 fit` gives it the model's, the architecture's 256x320
+    assert m.head.num_upsample == 3 and m.image_size == (256, 320) and data["train"]["image_size"] is None
     with torch.no_grad():
         assert m(torch.rand(1, 1, 1, 1, 256, 320)).shape == (1, 1, 1, 26, 64, 80)

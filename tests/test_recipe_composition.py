@@ -18,7 +18,7 @@ import yaml
 
 from epfv2_zoo.cli import main
 from epfv2_zoo.geometry.named_rigs import RIG_ALIASES
-from epfv2_zoo.recipes import RECIPES_DIR, list_recipes, load_recipe, recipe_layers
+from epfv2_zoo.recipes import RECIPES_DIR, list_recipes, load_recipe, recipe_image_size, recipe_layers
 
 BEFORE = json.loads((Path(__file__).parent / "fixtures" / "recipes_effective_before_composition.json").read_text())
 #: Lightning's defaults, now stated by the base files: the same run.
@@ -46,6 +46,11 @@ MOVED = {"epfv2_zoo.train.pseudo_labels.EPFv2OfflineALS": "epfv2_zoo.train.als_o
 REMOVED = {"data.init_args.on_missing"}
 #: The input size is stated once (``image_size``); the older duplicate override, always equal to it, is gone.
 DUPLICATE_SIZE = "model.init_args.overrides.backbone__image_size"
+#: The input size is stated once, on the model (issue 29): every data size of the snapshot was its model's input size
+#: (checked) and is unset now (null: the DataModule's, which ``epfv2 fit`` links to the model's).
+DATA_SIZE = ".image_size"
+#: Recipes that still state the size on the data too (equal to the model's: checked), edited elsewhere.
+DATA_SIZE_STATED_TWICE = {"synthetic_mnv4s", "synthetic_heatmap_mnv4s"}
 #: Recipes rewritten after the snapshot, on purpose: {recipe: what it is now} (tests/test_recipes.py runs them).
 REWRITTEN = {"synthetic_mnv4s": "stage 2 of EPFv2 MobileNetV4-S (128x160, limb layers, frozen heatmap encoder)"}
 #: Recipes added after the snapshot with no recipe to be based on.
@@ -84,6 +89,19 @@ def test_the_snapshot_covers_every_recipe():
     assert sorted([*BEFORE, *ADDED, *NEW]) == list_recipes()
 
 
+def _data_sizes(flat: dict) -> dict:
+    """The sizes a flat config states on its data (``data.init_args.config.image_size``, ``...train.image_size``)."""
+    return {k: v for k, v in flat.items() if k.startswith("data.init_args.") and k.endswith(DATA_SIZE) and v is not None}
+
+
+def _without_data_sizes(name: str, flat: dict) -> dict:
+    """The snapshot's flat config with its data sizes unset, after checking each was the model's input size."""
+    model_size = list(recipe_image_size(name))
+    for key, size in _data_sizes(flat).items():
+        assert size == model_size, (name, key, size, model_size)  # the run's data was at the model's size
+    return {k: None if k in _data_sizes(flat) else v for k, v in flat.items()}
+
+
 def _with_new_data_fields(flat: dict) -> dict:
     """The snapshot's flat config as it reads after the later additions, moves and removals listed above."""
     if "data.init_args.config.image_size" in flat and "data.init_args.config.motion_kinds" not in flat:
@@ -95,6 +113,7 @@ def _with_new_data_fields(flat: dict) -> dict:
     # training-module arguments added after the snapshot, at their defaults: the same run as before
     if "model.init_args.optim.lr" in flat:
         flat.setdefault("model.init_args.optim.fused", False)
+        flat.setdefault("model.init_args.optim.backbone_lr_scale", 1.0)
     if "model.init_args.freeze_backbone" in flat:  # EPFv2Supervised and its subclasses
         flat.setdefault("model.init_args.performance", None)
     return flat
@@ -114,7 +133,8 @@ def test_added_recipe_is_its_base_with_the_stated_changes(name):
 @pytest.mark.parametrize("name", sorted(set(BEFORE) - set(REWRITTEN)))
 def test_composed_recipe_equals_its_former_effective_config(name):
     now = _print_config(name)
-    before, after = _with_new_data_fields(_flat({k: v for k, v in BEFORE[name].items()})), _flat(now)
+    before = _without_data_sizes(name, _with_new_data_fields(_flat({k: v for k, v in BEFORE[name].items()})))
+    after = _flat(now)
     before = {k: v for k, v in before.items() if not k.startswith("trainer.callbacks")}
     after = {k: v for k, v in after.items() if not k.startswith("trainer.callbacks")}
     for key, (old, new) in MADE_EXPLICIT.items():
@@ -147,10 +167,27 @@ def test_recipes_state_only_what_differs():
     for path in RECIPES_DIR.rglob("*.yaml"):  # the input size once: the model's image_size
         assert "backbone__image_size" not in path.read_text(), path
     merged = load_recipe("synthetic_small")
-    assert merged["data"]["init_args"]["config"]["image_size"] == [64, 96]  # the recipe over its base
+    assert "image_size" not in merged["data"]["init_args"]["config"]  # the size is the model's (epfv2-small)
+    assert recipe_image_size(merged) == (64, 96)
+    assert merged["data"]["init_args"]["config"]["stride"] == 8             # the recipe over its base
     assert merged["data"]["init_args"]["config"]["clip_len"] == 8           # from base/synthetic_data
     assert merged["trainer"]["default_root_dir"] == "runs/synthetic_small"
     assert len(recipe_layers("synthetic_small")) == 5  # 3 bases, the recipe, the name-derived values
+
+
+@pytest.mark.parametrize("name", list_recipes())
+def test_a_recipe_states_its_input_size_once_on_the_model(name):
+    """No data section states a size (the two named recipes: only the model's own, checked); ``--print_config``
+    shows the data's size unset (the model's, linked by ``epfv2 fit``) and the model's as the recipe states it."""
+    stated = _data_sizes(_flat(load_recipe(name)))
+    if name in DATA_SIZE_STATED_TWICE:
+        assert stated and all(size == list(recipe_image_size(name)) for size in stated.values())
+        return
+    assert not stated, stated
+    printed = _flat(_print_config(name))
+    assert not _data_sizes(printed)
+    if "model.init_args.overrides.image_size" in printed:
+        assert tuple(printed["model.init_args.overrides.image_size"]) == recipe_image_size(name)
 
 
 def test_a_second_config_overlays_without_renaming_the_run(tmp_path):

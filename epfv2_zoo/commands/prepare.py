@@ -80,14 +80,11 @@ def _sized(args: argparse.Namespace) -> dict:
 
 
 def _synthetic_config(recipe: str):
-    """The synthetic data config of a recipe that trains on the synthetic rig (supervised or ALS)."""
-    from epfv2_zoo.data.synthetic import SyntheticConfig
-    from epfv2_zoo.recipes import load_recipe
+    """The synthetic data config of a recipe that trains on the synthetic rig (supervised or ALS), at the input size of
+    the recipe's model."""
+    from epfv2_zoo.evaluation.synthetic import SYNTHETIC_ALS_DATAMODULE, SYNTHETIC_DATAMODULE, synthetic_config_of_recipe
 
-    data = load_recipe(recipe).get("data", {})
-    if not str(data.get("class_path", "")).endswith(("SyntheticDataModule", "SyntheticALSDataModule")):
-        raise ValueError(f"recipe {recipe!r} does not train on the synthetic rig (its data is {data.get('class_path')})")
-    return SyntheticConfig(**(data.get("init_args", {}).get("config") or {}))
+    return synthetic_config_of_recipe(recipe, (SYNTHETIC_DATAMODULE, SYNTHETIC_ALS_DATAMODULE))[0]
 
 
 def _listed(split: str) -> str:

@@ -25,6 +25,7 @@ from epfv2_zoo.evaluation.streamed import stream_probe_metrics
 from epfv2_zoo.metrics.report import BASELINE_ROWS, report_ids
 
 SYNTHETIC_DATAMODULE = "epfv2_zoo.train.data.SyntheticDataModule"
+SYNTHETIC_ALS_DATAMODULE = "epfv2_zoo.train.data.SyntheticALSDataModule"
 #: Row names of :attr:`Evaluation.baselines` (described in :data:`epfv2_zoo.metrics.report.BASELINE_ROWS`).
 BLANK, OTHER, MEAN_POSE = BASELINE_ROWS
 #: The ids a baseline row reports (the rest needs the model's own output).
@@ -55,17 +56,23 @@ class Evaluation:
         return dataclasses.asdict(self)
 
 
-def synthetic_config_of_recipe(recipe: str | Path) -> tuple[Any, int]:
-    """``(SyntheticConfig, eval batch size)`` of a recipe (name or file) that trains on the synthetic rig."""
+def synthetic_config_of_recipe(recipe: str | Path,
+                               data_classes: tuple[str, ...] = (SYNTHETIC_DATAMODULE,)) -> tuple[Any, int]:
+    """``(SyntheticConfig, eval batch size)`` of a recipe (name or file) that trains on the synthetic rig (its data
+    one of ``data_classes``), at the input size of the recipe's model (what ``epfv2 fit`` renders the data at)."""
+    from epfv2_zoo.data.input_size import with_image_size
     from epfv2_zoo.data.synthetic import SyntheticConfig
-    from epfv2_zoo.recipes import load_recipe
+    from epfv2_zoo.recipes import load_recipe, recipe_image_size
 
-    data = load_recipe(str(recipe)).get("data") or {}
-    if data.get("class_path") != SYNTHETIC_DATAMODULE:
+    merged = load_recipe(str(recipe))
+    data = merged.get("data") or {}
+    if data.get("class_path") not in data_classes:
         raise ValueError(f"recipe {recipe} does not train on the synthetic rig (its data is "
                          f"{data.get('class_path')!r}); evaluate it with `epfv2 test --config {recipe}`")
     init = data.get("init_args") or {}
-    return SyntheticConfig(**(init.get("config") or {})), int(init.get("eval_batch_size", 8))
+    config = with_image_size(SyntheticConfig(**(init.get("config") or {})), recipe_image_size(merged),
+                             f"recipe {recipe}'s model")
+    return config, int(init.get("eval_batch_size", 8))
 
 
 def with_motion(data_cfg: Any, motion_kinds: str | None = None, held_out_kinds: tuple[str, ...] | None = None,

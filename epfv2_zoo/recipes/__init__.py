@@ -15,7 +15,8 @@ Two values follow from the recipe's name unless it sets them: ``trainer.default_
 
 :func:`resolve_recipe` turns a ``--config`` value into a file (an existing path, or a packaged name);
 :func:`recipe_layers` into the ``--config`` values LightningCLI is given; :func:`load_recipe` into the merged mapping
-(for tools that read a recipe's data section without building it).
+(for tools that read a recipe's data section without building it); :func:`recipe_image_size` into its model's input
+size, which is the data's (a recipe states the size once, on the model).
 
 Overlays (``overlays/<name>``, :func:`list_overlays`) are partial configs for a later ``--config``: ``gpu_fast`` (bf16,
 channels-last, compiled backbone, fused AdamW), ``multinode`` (DDP over nodes, with the torchrun and SLURM launch
@@ -163,6 +164,19 @@ def recipe_layers(value: str, derive: bool = True) -> list[str]:
         if extra:
             out.append(yaml.safe_dump(extra, sort_keys=False))
     return out
+
+
+def recipe_image_size(recipe: str | dict[str, Any]) -> tuple[int, int]:
+    """The input size ``(H, W)`` of a recipe's model (a recipe name or file, or its merged mapping): the model's
+    ``overrides.image_size``, else its architecture's. It is the data's too (``epfv2 fit`` gives the DataModule the
+    model's size), for tools that read a recipe's data section without building it."""
+    from epfv2_zoo.models.registry import get_config
+
+    merged = load_recipe(recipe) if isinstance(recipe, str) else recipe
+    init = (merged.get("model") or {}).get("init_args") or {}
+    # "epfv2-tiny": the default arch of the zoo's LightningModules (EPFv2Supervised, HeatmapPretrain)
+    size = get_config(init.get("arch", "epfv2-tiny"), **(init.get("overrides") or {})).image_size
+    return int(size[0]), int(size[1])
 
 
 def load_recipe(value: str) -> dict[str, Any]:

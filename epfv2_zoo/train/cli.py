@@ -3,7 +3,9 @@
 Recipes (the top-level ``recipes/``, package data in a wheel) are LightningCLI configs (``class_path`` /
 ``init_args``); ``--config`` takes a file or a packaged recipe's name (:func:`epfv2_zoo.recipes.resolve_recipe`),
 several ``--config`` compose, ``--print_config`` works and any key can be overridden on the command line, e.g.
-``epfv2 fit --config synthetic_r18 --model.init_args.overrides '{"decoder__temporal": false}'``.
+``epfv2 fit --config synthetic_r18 --model.init_args.overrides '{"decoder__temporal": false}'``. The input size is
+the model's only: ``data.init_args.image_size`` is linked to the built model's ``image_size`` (a recipe's data states
+no size; ``--print_config`` shows the model's).
 Checkpoints are written atomically (temporary file + rename), so a run killed mid-write never leaves a truncated
 ``last.ckpt``; resume with ``--ckpt_path last``.
 """
@@ -34,6 +36,12 @@ class EPFv2CLI(LightningCLI):
 
     def add_arguments_to_parser(self, parser) -> None:
         parser.set_defaults({"trainer.plugins": [{"class_path": "epfv2_zoo.train.cli.AtomicCheckpointIO"}]})
+        # One input size, stated on the model: the DataModule gets the built model's image_size (the network's input
+        # size, EPFv2Supervised / HeatmapPretrain .image_size). jsonargparse skips the link for a model without the
+        # attribute or a DataModule without an ``image_size`` parameter. (Without the link, e.g. a plain LightningCLI
+        # on a printed config, the zoo's DataModules take the trained model's size: train.data.model_image_size.)
+        parser.link_arguments("model.image_size", "data.init_args.image_size", compute_fn=input_size,
+                              apply_on="instantiate")
 
     def instantiate_classes(self) -> None:
         super().instantiate_classes()
@@ -42,6 +50,11 @@ class EPFv2CLI(LightningCLI):
         config = self.config[self.subcommand] if self.subcommand else self.config
         parser = self._parser(self.subcommand) if self.subcommand else self.parser
         self.model.run_config = parser.dump(config, skip_none=False)
+
+
+def input_size(image_size) -> tuple[int, int]:
+    """The model's ``image_size`` as the DataModule's ``(H, W)``."""
+    return int(image_size[0]), int(image_size[1])
 
 
 def resolve_config_args(argv: Sequence[str]) -> list[str]:

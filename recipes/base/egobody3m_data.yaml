@@ -1,4 +1,5 @@
-# EgoBody3M with the paper's input (Sec. 4.1): 16-frame clips, 4 views resized to 256x320, the official split lists.
+# EgoBody3M with the paper's input (Sec. 4.1): 16-frame clips, the official split lists; every camera is resized to
+# the model's input size (the presets': 256x320; `epfv2 fit` gives the data the model's), calibration updated.
 #   epfv2 calibrate egobody3m data/egobody3m/<seq> ... --out data/egobody3m_rig.json   # once: fit the rig
 data:
   class_path: epfv2_zoo.train.data.EgoBody3MDataModule
@@ -14,7 +15,6 @@ data:
       clip_len: 16                 # frames per clip = the temporal window
       stride: 8
       annotation_levels_allowed: [0]   # frames with another annotation_level are masked out
-      image_size: [256, 320]       # every camera resized to this (H, W), calibration updated
       resize_mode: resize
     val:
       root: data/egobody3m
@@ -23,7 +23,6 @@ data:
       splits_file: data/egobody3m_splits.json
       clip_len: 16
       stride: 16
-      image_size: [256, 320]
     test:
       root: data/egobody3m
       rig_file: data/egobody3m_rig.json
@@ -31,4 +30,3 @@ data:
       splits_file: data/egobody3m_splits.json
       clip_len: 16
       stride: 16
-      image_size: [256, 320]

@@ -1,9 +1,9 @@
-# The built-in synthetic egocentric rig at CPU size: 96x128 views, 8-frame clips, 16 training sequences.
+# The built-in synthetic egocentric rig at CPU size: 8-frame clips, 16 training sequences; every view is rendered at
+# the model's input size (model.init_args.overrides.image_size or the architecture's; `epfv2 fit` links it).
 data:
   class_path: epfv2_zoo.train.data.SyntheticDataModule
   init_args:
     config:
-      image_size: [96, 128]        # (H, W) of every rendered view
       clip_len: 8                  # frames per training clip
       stride: 4                    # frames between clip starts
       sequence_length: 96          # frames per synthetic sequence (30 fps)
