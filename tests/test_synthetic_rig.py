@@ -19,10 +19,12 @@ from epfv2_zoo.models import registry
 
 #: Real EgoBody3M sample coverage (fraction of the 26 joints inside the image, depth > 0).
 REAL_COVERAGE = {"cam0": 0.75, "cam1": 0.28, "cam2": 0.31, "cam3": 0.77}
+#: The size the rigs are built at here (a rig has no default size; its field of view does not depend on it).
+SIZE = (96, 120)
 
 
 def test_default_rig_layout():
-    rig = default_rig()
+    rig = default_rig(SIZE)
     assert rig.num_views == 4 and rig.camera_names == ("cam0", "cam1", "cam2", "cam3")
     assert {c.model for c in rig.cameras} == {"double_sphere"}
     assert all((c.height, c.width) == (96, 120) for c in rig.cameras) and rig.channels == 1
@@ -30,11 +32,11 @@ def test_default_rig_layout():
     assert all((c.height, c.width) == (256, 320) for c in big.cameras)
     # Same field of view at any size: the focal length scales with the width.
     assert math.isclose(big.cameras[0].params[0] / rig.cameras[0].params[0], 320 / 120, rel_tol=1e-9)
-    assert default_rig(channels=3).channels == 3
+    assert default_rig(SIZE, channels=3).channels == 3
 
 
 def test_camera_axes_point_where_expected():
-    rig = default_rig()
+    rig = default_rig(SIZE)
     for cam in rig.cameras:
         pose = cam.headset_from_camera_tensor()
         check_rigid(pose)
@@ -56,7 +58,7 @@ def test_point_ahead_and_below_projects_to_bottom_centre_of_front_camera():
     cam = apply_transform(invert_transform(pose), point)[0]
     assert abs(cam[0]) < 1e-9 and cam[1] > 0 and cam[2] > 0  # centred, below the axis (y down), in front
     # Through the real front camera: a point further down than its axis along its azimuth.
-    rig = default_rig()
+    rig = default_rig(SIZE)
     spec = rig.cameras[1]
     yaw, pitch = math.radians(_FRONT["yaw"]), math.radians(_FRONT["pitch"] + 60.0)
     origin = spec.headset_from_camera_tensor(torch.float32)[:3, 3]
@@ -68,14 +70,25 @@ def test_point_ahead_and_below_projects_to_bottom_centre_of_front_camera():
 
 
 def test_headset_b_is_a_different_rig():
-    a, b = default_rig(), headset_b_rig()
+    a, b = default_rig(SIZE), headset_b_rig(SIZE)
     assert b.num_views == 3 and b.num_views != a.num_views
     assert {c.model for c in b.cameras} == {"kannala_brandt"}
-    assert get_rig("headset-b") == b and get_rig("default") == a
+    assert get_rig("headset-b", SIZE) == b and get_rig("default", SIZE) == a
     with pytest.raises(ValueError, match="unknown synthetic rig"):
-        get_rig("nope")
+        get_rig("nope", SIZE)
     with pytest.raises(ValueError, match="image_size"):
         default_rig((4, 4))
+
+
+def test_a_rig_has_no_default_size():
+    """The size is the model's input size, always stated (issue 29): no builder has a default of its own."""
+    assert not hasattr(named_rigs, "DEFAULT_IMAGE_SIZE")
+    for build in (default_rig, headset_b_rig):
+        with pytest.raises(TypeError):
+            build()
+    with pytest.raises(TypeError):
+        get_rig("default")
+    assert all((c.height, c.width) == (64, 80) for c in get_rig("default", (64, 80), 3).cameras)
 
 
 def test_one_name_per_rig_and_the_short_names_are_aliases():
@@ -110,8 +123,8 @@ def test_headset_mounts():
 
 def test_headset_b_worn_as_its_mount_still_sees_the_body():
     """Headset B on its own mount (lower, tilted down) keeps every camera useful and sees the legs well."""
-    coverage, _, vis = _coverage(headset_b_rig(), mount=HEADSET_B_MOUNT)
-    print("\nheadset-B coverage per camera:", {n: round(float(c), 3) for n, c in zip(headset_b_rig().camera_names, coverage)})
+    coverage, _, vis = _coverage(headset_b_rig(SIZE), mount=HEADSET_B_MOUNT)
+    print("\nheadset-B coverage per camera:", {n: round(float(c), 3) for n, c in zip(headset_b_rig(SIZE).camera_names, coverage)})
     assert float(coverage.min()) > 0.2
     per_joint = vis.float().mean(0)  # (V, J)
     assert float(per_joint[:, [15, 21]].max(0).values.min()) > 0.8  # each knee is seen by some camera
@@ -133,7 +146,7 @@ def _coverage(rig, seeds=range(6), frames=120, mount=EGOBODY3M_MOUNT):
 
 
 def test_per_camera_coverage_resembles_egobody3m():
-    rig = default_rig()
+    rig = default_rig(SIZE)
     coverage, behind, vis = _coverage(rig)
     print("\nsynthetic coverage per camera:", {n: round(float(c), 3) for n, c in zip(rig.camera_names, coverage)})
     print("EgoBody3M sample coverage:    ", REAL_COVERAGE)

@@ -35,26 +35,33 @@ from epfv2_zoo.data.batch import collate_batches
 from epfv2_zoo.data.egobody3m import EgoBody3MConfig, EgoBody3MDataset
 from epfv2_zoo.data.synthetic import SyntheticConfig
 from epfv2_zoo.data.synthetic.export import RIG_FILE, export_synthetic
+from epfv2_zoo.geometry.named_rigs import PAPER_IMAGE_SIZE
 from epfv2_zoo.geometry.rig import Rig
 
 HELP = ("Views/s of the raw EgoBody3M folder reader and of litdata shards, side by side, on data at EgoBody3M's "
         "native camera sizes (loader workers on the CPU; no network).")
 
 #: The flags shared with every command (added by ``epfv2 bench``).
-GRAMMAR = {"image_size": "training size the readers resize to, in pixels (default 256 320)",
+GRAMMAR = {"image_size": f"training size the readers resize to, in pixels (default {PAPER_IMAGE_SIZE[0]} "
+                         f"{PAPER_IMAGE_SIZE[1]}, the paper's EgoBody3M input)",
            "quiet": "no progress lines on stderr (the table is printed all the same)"}
 
-#: The training size of the paper (H, W), ``--image-size``'s default.
-DEFAULT_IMAGE_SIZE = (256, 320)
+#: ``--image-size``'s default is the paper's EgoBody3M training size, :data:`PAPER_IMAGE_SIZE` (H, W).
+#: The size (H, W) the synthetic views are rendered at before each camera is resized to its native size (the data's
+#: content only; what docs/results/loader_throughput.md was measured with).
+RENDER_SIZE = (96, 120)
 #: (width, height) of EgoBody3M's cameras cam0..cam3 (``../shared/reference/datasets.md``).
 EGOBODY3M_NATIVE_SIZES = ((636, 480), (1280, 1024), (1280, 1024), (636, 480))
 #: The paper's batch (Sec. 4.1): 16 clips x 16 frames x 4 views per optimiser step.
 PAPER_VIEWS_PER_STEP = 16 * 16 * 4
 
 
-def write_native_size_dataset(out: Path, sequences: int, frames: int, scale: float = 1.0) -> Path:
-    """Synthetic EgoBody3M-layout sequences with each camera at its native size x ``scale``; returns ``out``."""
-    export_synthetic(SyntheticConfig(train_sequences=sequences, sequence_length=frames, clip_len=min(16, frames)), "train", out, progress=False)
+def write_native_size_dataset(out: Path, sequences: int, frames: int, scale: float = 1.0,
+                              render_size: tuple[int, int] = RENDER_SIZE) -> Path:
+    """Synthetic EgoBody3M-layout sequences rendered at ``render_size``, then each camera resized to its native size x
+    ``scale``; returns ``out``."""
+    export_synthetic(SyntheticConfig(image_size=render_size, train_sequences=sequences, sequence_length=frames,
+                                     clip_len=min(16, frames)), "train", out, progress=False)
     rig = Rig.load(out / RIG_FILE)
     sizes = [(round(w * scale), round(h * scale)) for w, h in EGOBODY3M_NATIVE_SIZES[:rig.num_views]]
     factors = [(w / cam.width, h / cam.height) for (w, h), cam in zip(sizes, rig.cameras)]
@@ -183,7 +190,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def command_line(args: argparse.Namespace) -> str:
     """The command that reproduces this run, every setting spelt out (the page records it)."""
-    h, w = args.image_size or DEFAULT_IMAGE_SIZE
+    h, w = args.image_size or PAPER_IMAGE_SIZE
     flags = ["--sequences", args.sequences, "--frames", args.frames, "--clip-len", args.clip_len, "--batch-size",
              args.batch_size, "--workers", *args.workers, "--image-size", h, w, "--format", args.format, "--scale",
              args.scale, "--seconds", args.seconds] + ([] if args.out is None else ["--out", args.out])
@@ -192,7 +199,7 @@ def command_line(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """``epfv2 bench loader-throughput``: print the table with the CPU's features; ``--out`` also writes the page."""
-    size = tuple(args.image_size or DEFAULT_IMAGE_SIZE)
+    size = tuple(args.image_size or PAPER_IMAGE_SIZE)
     rows = measure(args.sequences, args.frames, args.clip_len, args.batch_size, tuple(args.workers), size, args.format,
                    args.scale, args.seconds, log=progress_log(args.quiet))
     table = format_table(rows)

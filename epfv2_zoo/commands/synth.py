@@ -1,7 +1,8 @@
 """``epfv2 synth``: write synthetic sequences to disk in a real dataset's layout, or draw a preview of one frame.
 
 * ``epfv2 synth --out DIR --format egobody3m --sequences N [--rig default|headset-b] [--split train]
-  [--frames T] [--image-size H W] [--seed S]`` renders sequences ``0..N-1`` of a synthetic split and writes
+  [--frames T] [--image-size H W] [--seed S]`` (``--image-size``: the model's input size; default the default model's,
+  :func:`default_image_size`) renders sequences ``0..N-1`` of a synthetic split and writes
   the EgoBody3M layout (:mod:`epfv2_zoo.data.synthetic.export`): ``DIR/<seq_id>/frameNNNN_cam{k}.jpg`` +
   ``frameNNNN.json``, ``DIR/rig.json`` and ``DIR/splits.json``. Read it back with
   ``EgoBody3MDataset(EgoBody3MConfig(root=DIR, rig_file=DIR/rig.json, splits_file=DIR/splits.json, ...))``
@@ -21,10 +22,20 @@ import argparse
 from pathlib import Path
 
 from epfv2_zoo.commands.flags import add_image_size, add_quiet, add_split
-from epfv2_zoo.geometry.named_rigs import DEFAULT_IMAGE_SIZE
+from epfv2_zoo.commands.track import DEFAULT_MODEL
 
 FORMATS = ("egobody3m", "frames")
 DEFAULT_FRAMES = 150
+
+
+def default_image_size() -> tuple[int, int]:
+    """``--image-size``'s default: the input size of the default model (:data:`DEFAULT_MODEL`, what ``epfv2 track``
+    runs), from the registry of its architecture; the data has no size of its own."""
+    from epfv2_zoo.hub.records import architecture_of_name
+    from epfv2_zoo.models.registry import get_config
+
+    size = get_config(architecture_of_name(DEFAULT_MODEL)).image_size
+    return int(size[0]), int(size[1])
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,9 +53,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_split(parser, default="train", help="synthetic split (train, val, test, shifted, headset_b_train, "
                                             "headset_b_val, headset_b_test; default train)")
     parser.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help=f"frames per sequence (default {DEFAULT_FRAMES})")
-    add_image_size(parser, default=list(DEFAULT_IMAGE_SIZE),
-                   help=f"image size of every view in pixels, height and width (default {DEFAULT_IMAGE_SIZE[0]} "
-                        f"{DEFAULT_IMAGE_SIZE[1]})")
+    h, w = default_image_size()
+    add_image_size(parser, default=[h, w],
+                   help=f"image size of every view in pixels, height and width (default {h} {w}: the input size of "
+                        f"the default model {DEFAULT_MODEL}; pass your model's, e.g. 256 320 for the EgoBody3M presets)")
     parser.add_argument("--seed", type=int, default=0, help="master seed of the synthetic data (default 0)")
     parser.add_argument("--frame", type=int, default=None, help="--preview: frame to draw (default: the middle one)")
     add_quiet(parser)

@@ -33,10 +33,9 @@ import torch
 from epfv2_zoo.geometry.cameras import get_camera_model
 from epfv2_zoo.geometry.rig import CameraSpec, Rig
 
-#: The paper's input size (H, W) for EgoBody3M.
+#: The paper's input size (H, W) for EgoBody3M. A rig has no default size: every builder takes the model's input size
+#: (``EPFv2Config.image_size``, e.g. ``create_model(name).cfg.image_size``).
 PAPER_IMAGE_SIZE = (256, 320)
-#: The default small size (H, W) for fast CPU experiments.
-DEFAULT_IMAGE_SIZE = (96, 120)
 
 
 def camera_pose(position: tuple[float, float, float], yaw_deg: float, pitch_deg: float,
@@ -97,7 +96,7 @@ _SIDE = {"position": (0.075, -0.01, 0.015), "yaw": 80.0, "pitch": 52.0, "roll": 
 _FRONT = {"position": (0.05, -0.01, 0.09), "yaw": 25.0, "pitch": 7.0, "roll": 0.0, "hfov": 175.0}
 
 
-def default_rig(image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE, channels: int = 1) -> Rig:
+def default_rig(image_size: tuple[int, int], channels: int = 1) -> Rig:
     """The EgoBody3M-like rig: 4 monochrome Double Sphere cameras (cam0 left side, cam1 front left,
     cam2 front right, cam3 right side), all ``image_size = (H, W)`` px (the paper uses ``(256, 320)``)."""
     size = _check_size(image_size)
@@ -119,7 +118,7 @@ def default_rig(image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE, channels: int 
 _KB = (0.02, -0.004, 0.0005, 0.0)
 
 
-def headset_b_rig(image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE, channels: int = 1) -> Rig:
+def headset_b_rig(image_size: tuple[int, int], channels: int = 1) -> Rig:
     """"Headset B": 3 Kannala-Brandt (OpenCV fisheye) cameras, placed unlike :func:`default_rig`:
     two lower front-corner cameras looking down and outward, and one centre camera looking steeply down."""
     size = _check_size(image_size)
@@ -153,6 +152,6 @@ def rig_name(name: str) -> str:
     return name
 
 
-def get_rig(name: str, image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE, channels: int = 1) -> Rig:
+def get_rig(name: str, image_size: tuple[int, int], channels: int = 1) -> Rig:
     """A named rig (``"synthetic_egobody3m"``, ``"synthetic_headset_b"`` or an alias) at ``image_size = (H, W)`` px."""
     return _BUILDERS[rig_name(name)](image_size, channels)

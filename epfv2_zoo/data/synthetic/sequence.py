@@ -16,7 +16,6 @@ from epfv2_zoo.body import EGOBODY3M_SKELETON, bone_lengths_of
 from epfv2_zoo.data.batch import EgoBatch
 from epfv2_zoo.data.synthetic.headset import EGOBODY3M_MOUNT, HeadsetMount, head_pose_from_joints, headset_pose
 from epfv2_zoo.data.synthetic.render import BodyGeometry, RenderOutput, render_frames
-from epfv2_zoo.data.synthetic.rigs import default_rig
 from epfv2_zoo.data.synthetic.scene import Scene, get_style, sample_scene
 from epfv2_zoo.data.synthetic.subject import Subject, primitive_segments, sample_subject, template_height
 from epfv2_zoo.geometry.rig import Rig, project_to_views
@@ -67,14 +66,13 @@ def _subject_for(joints_world: Tensor, subject: Subject | None, seed: int) -> tu
     return resized, resized.height
 
 
-def render_sequence(joints_world: Tensor, rig: Rig | None = None, seed: int = 0,
+def render_sequence(joints_world: Tensor, rig: Rig, seed: int = 0,
                     world_from_head: Tensor | None = None, subject: Subject | None = None,
                     scene: Scene | None = None, domain: str = "default", sequence_id: str = "synthetic",
                     frame_indices: Tensor | None = None, mount: HeadsetMount = EGOBODY3M_MOUNT) -> RenderedSequence:
     """Like :func:`render_motion`, also returning the depth and hit maps of the renderer."""
     _check_joints(joints_world)
     t = joints_world.shape[0]
-    rig = rig if rig is not None else default_rig()
     joints_world = joints_world.float()
     if world_from_head is None:
         world_from_head = head_pose_from_joints(joints_world)
@@ -103,7 +101,7 @@ def render_sequence(joints_world: Tensor, rig: Rig | None = None, seed: int = 0,
     return RenderedSequence(batch=batch, render=render)
 
 
-def render_motion(joints_world: Tensor, rig: Rig | None = None, seed: int = 0,
+def render_motion(joints_world: Tensor, rig: Rig, seed: int = 0,
                   world_from_head: Tensor | None = None, subject: Subject | None = None,
                   scene: Scene | None = None, domain: str = "default", sequence_id: str = "synthetic",
                   frame_indices: Tensor | None = None, mount: HeadsetMount = EGOBODY3M_MOUNT) -> EgoBatch:
@@ -111,8 +109,8 @@ def render_motion(joints_world: Tensor, rig: Rig | None = None, seed: int = 0,
 
     Args:
         joints_world: ``(T, 26, 3)`` EgoBody3M joints in the world (y-up, m, floor at y = 0).
-        rig: the cameras; ``None`` = :func:`~epfv2_zoo.data.synthetic.rigs.default_rig`. ``rig.channels``
-            sets C (1 monochrome, 3 RGB).
+        rig: the cameras at the model's input size (e.g. :func:`~epfv2_zoo.data.synthetic.rigs.default_rig`
+            ``(create_model(name).cfg.image_size)``); ``rig.channels`` sets C (1 monochrome, 3 RGB).
         seed: seeds the scene (textures, light, noise) and, without ``subject``, the body appearance.
         world_from_head: ``(T, 4, 4)`` head poses; ``None`` = derived from the joints
             (:func:`~epfv2_zoo.data.synthetic.headset.head_pose_from_joints`).
