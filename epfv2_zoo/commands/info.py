@@ -88,15 +88,11 @@ def run(args: argparse.Namespace) -> int:
         overrides = {"image_size": size}
     model = create_model(args.model, **overrides)
     if not args.no_flops:
-        import torch
-
         if not args.quiet:
             h, w = model.cfg.image_size
             print(f"[info] counting the FLOPs of {args.model}: one forward of a zero frame ({model.cfg.num_views} "
                   f"views of {h}x{w}) on {device} ...", file=sys.stderr, flush=True)
-        model = model.to(device)
-        with torch.device(device):  # summarize's dummy inputs come from torch's factory functions: made there
-            print(summarize(model, flops=True))
+        print(summarize(model.to(device), flops=True))
     else:
         print(summarize(model, flops=False))
     if model.cfg.architecture in ("epfv2", "epfv1"):

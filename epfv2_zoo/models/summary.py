@@ -21,9 +21,10 @@ def dummy_inputs(model, batch: int = 1, frames: int = 1):
     h, w = cfg.image_size
     cams = [CameraSpec(name=f"cam{i}", model="pinhole", params=[w / 2, w / 2, (w - 1) / 2, (h - 1) / 2, 0, 0, 0, 0, 0],
                        width=w, height=h, headset_from_camera=torch.eye(4).tolist()) for i in range(cfg.num_views)]
-    rig = Rig(name="dummy", cameras=cams, channels=cfg.backbone.in_chans).to_batch(batch)
-    images = torch.zeros(batch, frames, cfg.num_views, cfg.backbone.in_chans, h, w)
-    pose = torch.eye(4).expand(batch, frames, 4, 4).clone()
+    device = next(model.parameters()).device
+    rig = Rig(name="dummy", cameras=cams, channels=cfg.backbone.in_chans).to_batch(batch).to(device)
+    images = torch.zeros(batch, frames, cfg.num_views, cfg.backbone.in_chans, h, w, device=device)
+    pose = torch.eye(4, device=device).expand(batch, frames, 4, 4).clone()
     pose[..., 1, 3] = 1.6
     return images, rig, pose
 
