@@ -32,7 +32,6 @@ data:
   class_path: epfv2_zoo.train.data.SyntheticDataModule
   init_args:
     config:
-      image_size: [128, 160]       # (H, W) of every view: the model's input
       clip_len: 1                  # frames per clip: heatmaps are per frame
       stride: 2                    # frames between clip starts
       sequence_length: 32          # frames per synthetic sequence

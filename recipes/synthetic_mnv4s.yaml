@@ -32,7 +32,6 @@ model:
 data:
   init_args:
     config:
-      image_size: [128, 160]       # (H, W) of every rendered view: the model's input
       stride: 8                    # frames between clip starts
       sequence_length: 32          # frames per synthetic sequence (30 fps)
       train_sequences: 192         # distinct subjects x motions

@@ -49,8 +49,6 @@ DUPLICATE_SIZE = "model.init_args.overrides.backbone__image_size"
 #: The input size is stated once, on the model (issue 29): every data size of the snapshot was its model's input size
 #: (checked) and is unset now (null: the DataModule's, which ``epfv2 fit`` links to the model's).
 DATA_SIZE = ".image_size"
-#: Recipes that still state the size on the data too (equal to the model's: checked), edited elsewhere.
-DATA_SIZE_STATED_TWICE = {"synthetic_mnv4s", "synthetic_heatmap_mnv4s"}
 #: Recipes rewritten after the snapshot, on purpose: {recipe: what it is now} (tests/test_recipes.py runs them).
 REWRITTEN = {"synthetic_mnv4s": "stage 2 of EPFv2 MobileNetV4-S (128x160, limb layers, frozen heatmap encoder)"}
 #: Recipes added after the snapshot with no recipe to be based on.
@@ -177,12 +175,9 @@ def test_recipes_state_only_what_differs():
 
 @pytest.mark.parametrize("name", list_recipes())
 def test_a_recipe_states_its_input_size_once_on_the_model(name):
-    """No data section states a size (the two named recipes: only the model's own, checked); ``--print_config``
-    shows the data's size unset (the model's, linked by ``epfv2 fit``) and the model's as the recipe states it."""
+    """No data section states a size; ``--print_config`` shows the data's size unset (the model's, linked by
+    ``epfv2 fit``) and the model's as the recipe states it."""
     stated = _data_sizes(_flat(load_recipe(name)))
-    if name in DATA_SIZE_STATED_TWICE:
-        assert stated and all(size == list(recipe_image_size(name)) for size in stated.values())
-        return
     assert not stated, stated
     printed = _flat(_print_config(name))
     assert not _data_sizes(printed)
