@@ -131,7 +131,8 @@ def test_mnv4s_recipes_run_both_stages_with_limb_layers(tmp_path):
     ckpt = read_checkpoint(tmp_path / "mnv4s" / "checkpoints" / "last.ckpt")
     data = yaml.safe_load(ckpt.run_config)["data"]["init_args"]["config"]
     assert ckpt.recipe == "synthetic_mnv4s" and ckpt.model_config.image_size == (128, 160)
-    assert data["limb_layers"] is True and data["image_size"] == [128, 160]
+    # the data states no size of its own: epfv2 fit gave it the model's (a wrong size would have failed the step)
+    assert data["limb_layers"] is True and data["image_size"] is None
 
 
 @pytest.mark.parametrize("recipe, architecture", [("synthetic_epfv1_small", "epfv1"),
