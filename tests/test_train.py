@@ -172,3 +172,10 @@ def test_backbone_lr_scale_groups_follow_the_schedule():
     assert seen == sum(1 for _ in net.parameters())
     with pytest.raises(ValueError, match="backbone_lr_scale"):
         OptimConfig(backbone_lr_scale=0.0)
+
+
+def test_fit_shows_none_of_the_lightning_notices_the_zoo_answers(tmp_path, recwarn):
+    # the zoo moves its batches itself and reports clips and views a second, not FLOPs: no notice about either
+    fit(tmp_path, "--trainer.max_steps", "1")
+    messages = [str(w.message) for w in recwarn]
+    assert not [m for m in messages if "transfer_batch_to_device" in m or "flops_per_batch" in m], messages

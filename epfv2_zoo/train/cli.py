@@ -88,8 +88,14 @@ def lightning_cli(argv: Sequence[str], run: bool = True) -> EPFv2CLI:
     ``run=False`` takes the arguments without a subcommand (``--config recipe.yaml ...``) and only builds the model,
     the DataModule and the trainer, for tools that evaluate a recipe's parts themselves (``benchmarks/``).
     """
-    with warnings.catch_warnings():  # epfv2 passes its own argv on purpose (recipe names resolved to files)
+    with warnings.catch_warnings():
+        # Lightning's notices about choices the zoo makes on purpose, on every run: epfv2 passes its own argv
+        # (recipe names resolved to files); the zoo's modules move their batches (EgoBatch) themselves with a
+        # DataModule attached; the Throughput callback reports clips and views a second, not FLOPs.
         warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
+        warnings.filterwarnings("ignore", message="You have overridden `transfer_batch_to_device`")
+        warnings.filterwarnings("ignore", message="When using the `ThroughputMonitor`, you need to define a "
+                                "`flops_per_batch`")
         return _build_cli(argv, run)
 
 
