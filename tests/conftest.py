@@ -4,9 +4,11 @@ fixtures can use them too)."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -25,6 +27,27 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DIR = Path(os.environ.get("EPFV2_SHARED_DIR", REPO_ROOT.parent / "shared"))
 SAMPLE_SEQ_DIR = SHARED_DIR / "data" / "egobody3m_sample" / "603778748449547"
 SPLITS_FILE = SHARED_DIR / "data" / "egobody3m_splits.json"
+
+
+def load_benchmark(name: str):
+    """``benchmarks/<name>.py`` as a module (the scripts are not a package), loaded once per test process and
+    registered in ``sys.modules`` first: a script's dataclasses look their module up there."""
+    key = f"benchmarks_{name}"
+    if key not in sys.modules:
+        spec = importlib.util.spec_from_file_location(key, REPO_ROOT / "benchmarks" / f"{name}.py")
+        sys.modules[key] = module = importlib.util.module_from_spec(spec)
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[key]
+            raise
+    return sys.modules[key]
+
+
+@pytest.fixture(scope="session")
+def benchmark_script():
+    """:func:`load_benchmark`: ``benchmark_script("mean_pose")`` is ``benchmarks/mean_pose.py`` as a module."""
+    return load_benchmark
 
 
 @pytest.fixture(autouse=True)

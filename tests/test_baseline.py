@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -15,14 +14,6 @@ from epfv2_zoo.evaluation.baselines import mean_pose_metrics, mean_training_pose
 
 REPO = Path(__file__).resolve().parents[1]
 J = EGOBODY3M_SKELETON.num_joints
-
-
-def _benchmark(name: str):
-    """benchmarks/<name>.py as a module (the scripts are not a package)."""
-    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _clip(joints, joint_valid=None, frame_valid=None):
@@ -53,15 +44,15 @@ def test_mean_pose_metrics_equal_the_hand_computed_error():
     assert {"mpjpe/wrists", "mpjpe/legs"} <= set(values)
 
 
-def test_mean_pose_command_on_a_recipe(capsys):
-    module = _benchmark("mean_pose")
+def test_mean_pose_command_on_a_recipe(capsys, benchmark_script):
+    module = benchmark_script("mean_pose")
     values = module.main(["--config", str(RECIPES_DIR / "synthetic_tiny.yaml"), "--data",
                           str(REPO / "tests" / "fixtures" / "smoke_data.yaml")])
     assert 0 < values["mpjpe"] < 200 and "mean-pose baseline on the test split (cm)" in capsys.readouterr().out
 
 
-def test_learning_curve_prints_the_baseline_and_each_validation(capsys):
-    module = _benchmark("learning_curve")
+def test_learning_curve_prints_the_baseline_and_each_validation(capsys, benchmark_script):
+    module = benchmark_script("learning_curve")
     module.main(["epfv2-tiny", "--steps", "2", "--every", "1", "--train-sequences", "1", "--set", "num_views=4"])
     out = capsys.readouterr().out
     assert "mean-pose baseline: validation MPJPE" in out
@@ -106,8 +97,8 @@ def test_image_probe_tells_an_image_blind_model_from_one_that_looks():
         image_probe_metrics(model, test, modes=("noise",))
 
 
-def test_image_reliance_command_on_a_recipe(capsys):
-    module = _benchmark("image_reliance")
+def test_image_reliance_command_on_a_recipe(capsys, benchmark_script):
+    module = benchmark_script("image_reliance")
     rows = module.main(["--config", str(RECIPES_DIR / "synthetic_tiny.yaml"), "--data",
                         str(REPO / "tests" / "fixtures" / "smoke_data.yaml")])
     assert set(rows) == {"real", "blank", "other_clip", "mean training pose (no input)"}
@@ -115,7 +106,7 @@ def test_image_reliance_command_on_a_recipe(capsys):
     assert "| blank |" in out and "| mean training pose (no input) |" in out
 
 
-def test_image_reliance_scores_a_checkpoint(tmp_path):
+def test_image_reliance_scores_a_checkpoint(tmp_path, benchmark_script):
     """--ckpt evaluates that checkpoint's network, not the recipe's fresh one."""
     from epfv2_zoo.cli import main
 
@@ -125,7 +116,7 @@ def test_image_reliance_scores_a_checkpoint(tmp_path):
           "--trainer.default_root_dir", str(tmp_path), "--trainer.logger", "false",
           "--trainer.enable_progress_bar", "false"]) == 0
     ckpt = tmp_path / "checkpoints" / "last.ckpt"  # the recipe's RunCheckpoint (best.ckpt lies beside it)
-    module = _benchmark("image_reliance")
+    module = benchmark_script("image_reliance")
     fresh = module.main(["--config", recipe, "--data", data])
     trained = module.main(["--ckpt", str(ckpt), "--config", recipe, "--data", data])
     assert trained["real"]["mpjpe"] != fresh["real"]["mpjpe"]

@@ -73,9 +73,7 @@ def test_bench_latency_takes_image_size_and_the_old_height_width_with_a_notice(m
     assert err.count("deprecated") == 1 and "--height is deprecated" in err and "use --image-size H W" in err
 
 
-def test_bench_loader_throughput_is_a_choice_and_its_script_is_thin(monkeypatch, capsys, tmp_path):
-    import importlib.util
-
+def test_bench_loader_throughput_is_a_choice_and_its_script_is_thin(monkeypatch, capsys, tmp_path, benchmark_script):
     from epfv2_zoo.bench import loader_throughput
 
     calls = _captured(monkeypatch, loader_throughput, "measure")
@@ -86,10 +84,7 @@ def test_bench_loader_throughput_is_a_choice_and_its_script_is_thin(monkeypatch,
     (args, kwargs), = calls
     assert args[4:6] == ((0,), (32, 40)) and kwargs["log"]("a progress line") is None
     assert "`epfv2 bench loader-throughput --sequences 2 " in out.read_text()
-    script_path = BENCH.parents[1] / "benchmarks" / "loader_throughput.py"
-    spec = importlib.util.spec_from_file_location("loader_script", script_path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = benchmark_script("loader_throughput")
     assert script.main(["--workers", "1", "--out", str(out)]) == 0
     assert calls[1][0][4:6] == ((1,), (256, 320))  # the paper's size by default
     assert "`python benchmarks/loader_throughput.py --sequences 2 " in out.read_text()

@@ -3,7 +3,6 @@ seeds through the real CLI, a table of mean ± std, and the JSON record."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -14,21 +13,14 @@ from epfv2_zoo.recipes import RECIPES_DIR
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _benchmark():
-    spec = importlib.util.spec_from_file_location("finetune_headset_b", REPO / "benchmarks" / "finetune_headset_b.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_table_gives_mean_and_sample_std():
-    bench = _benchmark()
+def test_table_gives_mean_and_sample_std(benchmark_script):
+    bench = benchmark_script("finetune_headset_b")
     runs = [{k: 1.0 for k in bench.KEYS}, {k: 3.0 for k in bench.KEYS}]
     text = bench.table({"a": runs, "b": runs[:1]})
     assert "| a | 2 | 2.00 ± 1.41 |" in text and "| b | 1 | 1.00 |" in text
 
 
-def test_micro_finetune_benchmark(tmp_path):
+def test_micro_finetune_benchmark(tmp_path, benchmark_script):
     from epfv2_zoo.data.synthetic import default_rig
     from epfv2_zoo.hub import publish_model
     from epfv2_zoo.models.registry import create_model
@@ -36,7 +28,7 @@ def test_micro_finetune_benchmark(tmp_path):
     base = publish_model(create_model("epfv2-small"), default_rig((64, 96)),
                          tmp_path / "base", "test-base", training_data="random weights (test)").path
     out = tmp_path / "results.json"
-    _benchmark().main(["--init-from", str(base), "--steps", "2", "--seeds", "0", "1", "--scratch-lr", "0.002",
+    benchmark_script("finetune_headset_b").main(["--init-from", str(base), "--steps", "2", "--seeds", "0", "1", "--scratch-lr", "0.002",
                        "--recipe", str(RECIPES_DIR / "synthetic_finetune_headset_b_small.yaml"),
                        "--root", str(tmp_path / "r"), "--out", str(out), "--set",
                        "--data", str(REPO / "tests" / "fixtures" / "smoke_data.yaml"),

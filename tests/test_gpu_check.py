@@ -2,24 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import pytest
 import torch
 
-REPO = Path(__file__).resolve().parents[1]
-
 
 @pytest.mark.slow
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the CPU path; on a GPU machine run the script itself")
-def test_gpu_check_runs_as_a_cpu_smoke(tmp_path, capsys, monkeypatch):
-    spec = importlib.util.spec_from_file_location("gpu_check", REPO / "benchmarks" / "gpu_check.py")
-    script = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, spec.name, script)  # its dataclasses look their module up there
-    spec.loader.exec_module(script)
+def test_gpu_check_runs_as_a_cpu_smoke(tmp_path, capsys, benchmark_script):
+    script = benchmark_script("gpu_check")
     out = tmp_path / "report.md"
     assert script.main(["--steps", "3", "--sequences", "1", "--workers", "1", "--work", str(tmp_path / "w"),
                         "--out", str(out)]) == 0

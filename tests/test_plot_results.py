@@ -3,13 +3,8 @@ errors for a missing table, an unknown or non-numeric column."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
 PNG = b"\x89PNG\r\n\x1a\n"
 
 PAGE = """# A page
@@ -39,12 +34,9 @@ curve b  19.86      22.04    19.87  20.34
 """
 
 
-def _plot():
-    if "plot_results" not in sys.modules:  # registered before it runs: its dataclasses look their module up
-        spec = importlib.util.spec_from_file_location("plot_results", REPO / "benchmarks" / "plot_results.py")
-        sys.modules["plot_results"] = module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    return sys.modules["plot_results"]
+@pytest.fixture
+def plot(benchmark_script):
+    return benchmark_script("plot_results")
 
 
 @pytest.fixture
@@ -54,8 +46,7 @@ def page(tmp_path):
     return path
 
 
-def test_reads_pipe_and_text_tables(page):
-    plot = _plot()
+def test_reads_pipe_and_text_tables(page, plot):
     tables = plot.read_tables(page)
     assert [t.header for t in tables] == [["model", "runs", "MPJPE", "wrists"],
                                          ["Backbone", "precision", "ONNX CPU (ours / paper)"],
@@ -77,8 +68,7 @@ def test_reads_pipe_and_text_tables(page):
                                                [[text.values[0][0], text.values[1][0]]])
 
 
-def test_writes_pngs(page, tmp_path):
-    plot = _plot()
+def test_writes_pngs(page, tmp_path, plot):
     bars = tmp_path / "bars.png"
     chosen = plot.main([str(page), "--table", "1", "--out", str(bars), "--transpose", "--y", "MPJPE", "wrists",
                         "--title", "t", "--ylabel", "cm"])
@@ -103,15 +93,14 @@ def test_writes_pngs(page, tmp_path):
     (["--table", "1", "--kind", "curve"], "--kind curve needs --x COL"),
     (["--table", "1", "--kind", "curve", "--x", "runs"], "column 'runs' needs a number in every chosen row"),
 ])
-def test_bad_input_is_a_clear_error(page, tmp_path, capsys, args, message):
+def test_bad_input_is_a_clear_error(page, tmp_path, capsys, args, message, plot):
     with pytest.raises(SystemExit) as exit_:
-        _plot().main([str(page), "--out", str(tmp_path / "x.png"), *args])
+        plot.main([str(page), "--out", str(tmp_path / "x.png"), *args])
     assert exit_.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
 
 
-def test_a_page_without_tables(tmp_path):
-    plot = _plot()
+def test_a_page_without_tables(tmp_path, plot):
     empty = tmp_path / "empty.md"
     empty.write_text("# Nothing\n\nprose only\n", encoding="utf-8")
     with pytest.raises(plot.TableError, match="holds no table"):

@@ -174,12 +174,8 @@ def read_manifest_or_none(out: Path):
         return None
 
 
-def test_loader_throughput_benchmark_runs_and_writes_its_table(tmp_path, capsys):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("loader_throughput", REPO / "benchmarks" / "loader_throughput.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+def test_loader_throughput_benchmark_runs_and_writes_its_table(tmp_path, capsys, benchmark_script):
+    bench = benchmark_script("loader_throughput")
     out = tmp_path / "table.md"
     assert bench.main(["--sequences", "1", "--frames", "8", "--clip-len", "4", "--scale", "0.1", "--workers", "0",
                        "--image-size", "32", "40", "--seconds", "0.05", "--out", str(out)]) == 0
