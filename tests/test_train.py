@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 
 from epfv2_zoo.recipes import RECIPES_DIR
 from epfv2_zoo.cli import main
@@ -49,6 +50,24 @@ def test_print_config_composes(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "decoder__temporal: false" in out
     assert "clip_len: 4" in out
+    # the switch is merged onto the recipe's overrides: its view count and input size stay
+    overrides = yaml.safe_load(out)["model"]["init_args"]["overrides"]
+    assert overrides == {"num_views": 4, "image_size": [64, 96], "decoder__temporal": False}
+
+
+def test_override_flags_merge_onto_the_configs_overrides():
+    from epfv2_zoo.train.cli import merge_override_args
+
+    layer = "model:\n  init_args:\n    overrides: {num_views: 4, image_size: [64, 96]}\n"
+    args = ["--config", layer, "--model.init_args.overrides={num_views: 3}", "--trainer.max_steps", "2"]
+    merged = merge_override_args(args)
+    assert merged[2] == "--model.init_args.overrides"
+    assert yaml.safe_load(merged[3]) == {"num_views": 3, "image_size": [64, 96]}
+    assert merged[4:] == ["--trainer.max_steps", "2"]
+    # without overrides in any config, or for a value that is not a mapping, nothing changes
+    assert merge_override_args(args[2:]) == args[2:]
+    assert merge_override_args(["--config", layer, "--model.overrides", "null"]) == ["--config", layer,
+                                                                                      "--model.overrides", "null"]
 
 
 def test_a_model_overfits_a_small_fixed_set():

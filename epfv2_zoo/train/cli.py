@@ -3,18 +3,23 @@
 Recipes (the top-level ``recipes/``, package data in a wheel) are LightningCLI configs (``class_path`` /
 ``init_args``); ``--config`` takes a file or a packaged recipe's name (:func:`epfv2_zoo.recipes.resolve_recipe`),
 several ``--config`` compose, ``--print_config`` works and any key can be overridden on the command line, e.g.
-``epfv2 fit --config synthetic_r18 --model.init_args.overrides '{"decoder__temporal": false}'``. The input size is
-the model's only: ``data.init_args.image_size`` is linked to the built model's ``image_size`` (a recipe's data states
-no size; ``--print_config`` shows the model's).
+``epfv2 fit --config synthetic_r18 --model.init_args.overrides '{"decoder__temporal": false}'`` (merged onto the
+recipe's own overrides: :func:`merge_override_args`). The input size is the model's only:
+``data.init_args.image_size`` is linked to the built model's ``image_size`` (a recipe's data states no size;
+``--print_config`` shows the model's).
 Checkpoints are written atomically (temporary file + rename), so a run killed mid-write never leaves a truncated
 ``last.ckpt``; resume with ``--ckpt_path last``.
 """
 
 from __future__ import annotations
 
+import json
 import warnings
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
+
+import yaml
 
 import lightning as L
 from lightning.pytorch.cli import LightningCLI
@@ -79,6 +84,50 @@ def resolve_config_args(argv: Sequence[str]) -> list[str]:
         for layer in recipe_layers(value, derive=first):
             out += ["--config", layer]
         first = False
+    return merge_override_args(out)
+
+
+def _config_text(value: str) -> str:
+    """A ``--config`` value's YAML: the file's text, or the value itself when it is inline YAML."""
+    try:
+        return Path(value).read_text() if Path(value).is_file() else value
+    except OSError:  # an inline config longer than a file name may be
+        return value
+
+
+#: The command-line spellings of the model's config switches (``EPFv2Supervised(overrides=...)``).
+OVERRIDES_FLAGS = ("--model.init_args.overrides", "--model.overrides")
+
+
+def merge_override_args(args: list[str]) -> list[str]:
+    """``args`` with each ``--model.init_args.overrides MAPPING`` merged onto the overrides its ``--config`` layers
+    state, so that ``'{"decoder__temporal": false}'`` changes that switch and keeps the recipe's others (its input
+    size, its view count). jsonargparse would replace the whole mapping: a recipe's ``image_size`` would silently
+    fall back to the architecture's. A value that is not a mapping passes unchanged."""
+    stated: dict[str, Any] = {}
+    for flag, value in zip(args, args[1:]):
+        if flag == "--config":
+            layer = yaml.safe_load(_config_text(value)) or {}
+            model = layer.get("model") if isinstance(layer, dict) else None
+            overrides = ((model or {}).get("init_args") or {}).get("overrides") if isinstance(model, dict) else None
+            if isinstance(overrides, dict):
+                stated.update(overrides)
+    if not stated:
+        return args
+    out, i = [], 0
+    while i < len(args):
+        flag, value = args[i], None
+        if flag in OVERRIDES_FLAGS and i + 1 < len(args):
+            value, i = args[i + 1], i + 2
+        elif flag.split("=", 1)[0] in OVERRIDES_FLAGS and "=" in flag:
+            flag, value = flag.split("=", 1)
+            i += 1
+        if value is None:
+            out.append(flag)
+            i += 1
+            continue
+        given = yaml.safe_load(value)
+        out += [flag, json.dumps({**stated, **given}) if isinstance(given, dict) else value]
     return out
 
 
