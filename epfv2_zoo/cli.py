@@ -174,7 +174,10 @@ def _run_command(argv: list[str]) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return 0
-    return int(args._run(args) or 0)
+    from epfv2_zoo.commands.flags import hub_progress_bars
+
+    with hub_progress_bars(enabled=not getattr(args, "quiet", False)):  # --quiet: the Hub's download bars too
+        return int(args._run(args) or 0)
 
 
 if __name__ == "__main__":  # pragma: no cover

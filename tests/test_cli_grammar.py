@@ -134,10 +134,11 @@ def test_ablations_takes_device_and_its_old_accelerator_spelling(capsys):
     assert "--device cuda: CUDA is not available" in capsys.readouterr().err
 
 
-def test_publish_quiet_turns_the_hub_bars_off_and_back_on():
+def test_quiet_turns_the_hub_bars_off_for_the_command_and_back_on(monkeypatch):
     from huggingface_hub.utils import are_progress_bars_disabled
 
-    from epfv2_zoo.commands.publish import hub_progress_bars
+    from epfv2_zoo.commands import info
+    from epfv2_zoo.commands.flags import hub_progress_bars
 
     before = are_progress_bars_disabled()
     with hub_progress_bars(enabled=False):
@@ -145,6 +146,11 @@ def test_publish_quiet_turns_the_hub_bars_off_and_back_on():
     assert are_progress_bars_disabled() == before
     with hub_progress_bars(enabled=True):
         assert are_progress_bars_disabled() == before
+    # every zoo command: what the Hub shows while the command runs (a download in demo, evaluate, track, viz ...)
+    seen = []
+    monkeypatch.setattr(info, "run", lambda args: seen.append(are_progress_bars_disabled()) or 0)
+    assert main(["info", "--list", "--quiet"]) == 0 and main(["info", "--list"]) == 0
+    assert seen == [True, before] and are_progress_bars_disabled() == before
 
 
 def test_info_counts_flops_on_the_device_with_a_status_line_that_quiet_leaves_out(capsys):

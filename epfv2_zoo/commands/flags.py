@@ -5,7 +5,8 @@ for one release with a one-line notice.
   that a command can take other positionals (``track RECORDING``) and the spelling is the same everywhere; the old
   positional of ``evaluate`` / ``export`` / ``info`` is a deprecated alias (:func:`add_model`).
 * ``--image-size H W`` in pixels (``--height`` / ``--width`` are deprecated aliases of one of its two numbers).
-* ``--quiet``: no progress output (``--no-progress`` is a deprecated alias).
+* ``--quiet``: no progress output, huggingface_hub's download and upload bars included (:func:`hub_progress_bars`;
+  ``--no-progress`` is a deprecated alias).
 * ``--split``: the zoo's split names (``train``, ``val``, ``test``, ...); ``validation`` is a deprecated alias of
   ``val`` (:func:`add_split`). Readers of datasets whose files say ``validation`` translate it themselves.
 * ``--device``: :mod:`epfv2_zoo.commands.device`.
@@ -14,7 +15,9 @@ for one release with a one-line notice.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
+from collections.abc import Iterator
 
 #: Old split names -> the zoo's.
 RENAMED_SPLITS = {"validation": "val"}
@@ -134,3 +137,18 @@ def add_split(parser: argparse.ArgumentParser, help: str, default: str, choices:
     accepted = None if choices is None else (*choices, *(old for old, new in RENAMED_SPLITS.items() if new in choices))
     metavar = "{" + ",".join(choices) + "}" if choices else "NAME"
     parser.add_argument("--split", default=default, choices=accepted, metavar=metavar, action=_Split, help=help)
+
+
+@contextlib.contextmanager
+def hub_progress_bars(enabled: bool) -> Iterator[None]:
+    """huggingface_hub's progress bars off inside the block unless ``enabled``; as they were afterwards."""
+    from huggingface_hub.utils import are_progress_bars_disabled, disable_progress_bars, enable_progress_bars
+
+    turn_off = not enabled and not are_progress_bars_disabled()
+    if turn_off:
+        disable_progress_bars()
+    try:
+        yield
+    finally:
+        if turn_off:
+            enable_progress_bars()

@@ -14,9 +14,7 @@ as.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-from collections.abc import Iterator
 from pathlib import Path
 
 from epfv2_zoo.commands.flags import add_quiet
@@ -45,21 +43,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--push", action="store_true", help="create the Hub repo and upload it in one commit")
     parser.add_argument("--private", action="store_true", help="with --push: create a private repo")
     add_quiet(parser, help="with --push: no upload progress bars (huggingface_hub's) on stderr")
-
-
-@contextlib.contextmanager
-def hub_progress_bars(enabled: bool) -> Iterator[None]:
-    """huggingface_hub's progress bars off inside the block unless ``enabled``; as they were afterwards."""
-    from huggingface_hub.utils import are_progress_bars_disabled, disable_progress_bars, enable_progress_bars
-
-    turn_off = not enabled and not are_progress_bars_disabled()
-    if turn_off:
-        disable_progress_bars()
-    try:
-        yield
-    finally:
-        if turn_off:
-            enable_progress_bars()
 
 
 def read_metrics_file(path: str):
@@ -103,8 +86,7 @@ def run(args: argparse.Namespace) -> int:
               f"these lines in model_cards/{args.name}.yaml:")
         print(record_update(folder, folder_commit(folder.path), status="bundled"))
     if args.push:
-        with hub_progress_bars(not args.quiet):
-            commit = push_folder(folder.path, args.repo_id, private=args.private or None)
+        commit = push_folder(folder.path, args.repo_id, private=args.private or None)  # --quiet: epfv2_zoo.cli
         print(f"pushed {args.repo_id} in one commit {commit}; pin it in model_cards/{args.name}.yaml:")
         print(record_update(folder, commit))
     return 0
