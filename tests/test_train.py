@@ -198,3 +198,11 @@ def test_fit_shows_none_of_the_lightning_notices_the_zoo_answers(tmp_path, recwa
     fit(tmp_path, "--trainer.max_steps", "1")
     messages = [str(w.message) for w in recwarn]
     assert not [m for m in messages if "transfer_batch_to_device" in m or "flops_per_batch" in m], messages
+
+
+def test_a_size_given_to_the_data_is_refused_with_what_to_set(tmp_path, capsys):
+    assert main(["fit", "--config", TINY, "--data", SMOKE_DATA, "--data.init_args.image_size", "[32, 48]",
+                 "--trainer.default_root_dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "data.init_args.image_size is set ([32, 48])" in err and "model.init_args.overrides.image_size" in err
+    assert not (tmp_path / "checkpoints").exists()

@@ -49,6 +49,11 @@ class EPFv2CLI(LightningCLI):
                               apply_on="instantiate")
 
     def instantiate_classes(self) -> None:
+        config = self.config[self.subcommand] if self.subcommand else self.config
+        stated = config.get("data.init_args.image_size")
+        if stated is not None:  # the link would replace it without a word
+            raise ValueError(f"data.init_args.image_size is set ({list(stated)}): the input size is the model's only; "
+                             "set model.init_args.overrides.image_size instead (epfv2 fit gives it to the data)")
         super().instantiate_classes()
         # The effective config of the run travels in every checkpoint (``checkpoint["epfv2"]["run_config"]``), so
         # ``epfv2 publish`` can upload it beside the weights as the model card's provenance.
