@@ -179,10 +179,14 @@ def recipe_image_size(recipe: str | dict[str, Any]) -> tuple[int, int]:
     return int(size[0]), int(size[1])
 
 
+def read_layer(layer: str) -> Any:
+    """One ``--config`` value of :func:`recipe_layers` (a file, or inline YAML) as its parsed YAML ({} when empty)."""
+    return yaml.safe_load(layer if _is_inline(layer) else Path(layer).read_text()) or {}
+
+
 def load_recipe(value: str) -> dict[str, Any]:
     """The merged mapping of a recipe (bases, the recipe, the derived values)."""
     merged: dict[str, Any] = {}
     for layer in recipe_layers(value):
-        data = yaml.safe_load(layer if _is_inline(layer) else Path(layer).read_text()) or {}
-        merged = merge(merged, {k: v for k, v in data.items() if k != BASE_KEY})
+        merged = merge(merged, {k: v for k, v in read_layer(layer).items() if k != BASE_KEY})
     return merged

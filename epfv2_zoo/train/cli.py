@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import warnings
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import yaml
@@ -92,14 +91,6 @@ def resolve_config_args(argv: Sequence[str]) -> list[str]:
     return merge_override_args(out)
 
 
-def _config_text(value: str) -> str:
-    """A ``--config`` value's YAML: the file's text, or the value itself when it is inline YAML."""
-    try:
-        return Path(value).read_text() if Path(value).is_file() else value
-    except OSError:  # an inline config longer than a file name may be
-        return value
-
-
 #: The command-line spellings of the model's config switches (``EPFv2Supervised(overrides=...)``).
 OVERRIDES_FLAGS = ("--model.init_args.overrides", "--model.overrides")
 
@@ -109,10 +100,12 @@ def merge_override_args(args: list[str]) -> list[str]:
     state, so that ``'{"decoder__temporal": false}'`` changes that switch and keeps the recipe's others (its input
     size, its view count). jsonargparse would replace the whole mapping: a recipe's ``image_size`` would silently
     fall back to the architecture's. A value that is not a mapping passes unchanged."""
+    from epfv2_zoo.recipes import read_layer
+
     stated: dict[str, Any] = {}
     for flag, value in zip(args, args[1:]):
         if flag == "--config":
-            layer = yaml.safe_load(_config_text(value)) or {}
+            layer = read_layer(value)
             model = layer.get("model") if isinstance(layer, dict) else None
             overrides = ((model or {}).get("init_args") or {}).get("overrides") if isinstance(model, dict) else None
             if isinstance(overrides, dict):
