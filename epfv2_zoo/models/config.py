@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from epfv2_zoo.geometry.named_rigs import PAPER_IMAGE_SIZE
 from epfv2_zoo.models.backbones import BackboneConfig
 
 QueryKind = Literal["headset", "learned", "image"]
@@ -135,8 +136,8 @@ class EPFv2Config:
     #: Body model name (``epfv2_zoo.body.get_skeleton``): ``egobody3m`` (26 joints) or ``ego4view`` (16).
     skeleton: str = "egobody3m"
     num_views: int = 4
-    #: Input image size (H, W); the inputs must match it exactly.
-    image_size: tuple[int, int] = (256, 320)
+    #: Input image size (H, W); the inputs must match it exactly. Default: the paper's EgoBody3M input.
+    image_size: tuple[int, int] = PAPER_IMAGE_SIZE
     #: Longest clip accepted by the batch forward (the T x T attention mask grows quadratically).
     max_frames: int = 512
     #: ``epfv2`` (this paper), or a Table 1 baseline built from the same parts: ``epfv1`` (EgoPoseFormer v1,
@@ -172,7 +173,7 @@ def legacy_backbone_size(data: Any) -> Any:
     """``data`` (a config mapping) without the older duplicate ``backbone.image_size``, checked against the one size.
 
     Raises:
-        ValueError: when ``backbone.image_size`` differs from ``image_size`` (absent: the default ``(256, 320)``).
+        ValueError: when ``backbone.image_size`` differs from ``image_size`` (absent: the default, the paper's).
     """
     backbone = data.get("backbone") if isinstance(data, dict) else None
     if not isinstance(backbone, dict) or "image_size" not in backbone:

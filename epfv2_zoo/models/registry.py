@@ -172,7 +172,7 @@ def _egobody3m(name: str, backbone: str, feature_level: int = -1, dim: int = 128
         heads=HeadConfig(refine="param", uncertainty=True),
         skeleton="egobody3m",
         num_views=4,
-        image_size=(256, 320),
+        image_size=named_rigs.PAPER_IMAGE_SIZE,
     )
 
 
