@@ -237,6 +237,22 @@ def test_feature_projection() -> None:
     assert FeatureProjection(512, 256).norm.num_groups == 32
 
 
+def test_conv_neck_mixes_neighbouring_tokens() -> None:
+    """The conv neck's output at a token depends on its neighbours (3x3), the linear one's only on the token."""
+    feats = torch.randn(1, 8, 4, 5)
+    bumped = feats.clone()
+    bumped[0, :, 1, 1] += 1.0
+    for kind, changed_neighbour in (("linear", False), ("conv", True)):
+        torch.manual_seed(0)
+        proj = FeatureProjection(8, 16, kind=kind).eval()
+        # GroupNorm mixes every token through its statistics: compare before the norm of the first layer.
+        a, b = proj.proj(feats), proj.proj(bumped)
+        assert bool((a[0, :, 1, 2] - b[0, :, 1, 2]).abs().max() > 1e-6) is changed_neighbour
+        assert proj(feats).shape == (1, 16, 4, 5)
+    with pytest.raises(ValueError, match="kind must be one of"):
+        FeatureProjection(8, 16, kind="mlp")
+
+
 # ------------------------------------------------------------------------------------- efficiency
 
 

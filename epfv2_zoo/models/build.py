@@ -53,7 +53,7 @@ def _build_epfv2(cfg: EPFv2Config) -> EPFv2:
         cfg,
         skeleton=skeleton,
         backbone=backbone,
-        projection=FeatureProjection(backbone.out_channels, d.dim),
+        projection=FeatureProjection(backbone.out_channels, d.dim, kind=d.neck),
         position_encoding=PositionEncoding2D(
             d.dim, kind=d.position_encoding,
             max_hw=(cfg.image_size[0] // backbone.reduction, cfg.image_size[1] // backbone.reduction)),

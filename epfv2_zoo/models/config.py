@@ -66,6 +66,10 @@ class DecoderConfig:
     #: True is a deviation from the paper: with a frozen convolutional encoder the features say what is in a token but
     #: not where it is, and the single pose query can only read position through the values.
     value_position: bool = False
+    #: The projection of backbone features to ``dim`` (:class:`~epfv2_zoo.models.backbones.FeatureProjection`):
+    #: ``linear`` (1x1 convolution + GroupNorm) or ``conv`` (3x3 convolution, GELU, 1x1; a non-linear neck whose
+    #: tokens a single query's linear keys can pick a joint out of). The paper does not describe its neck.
+    neck: Literal["linear", "conv"] = "linear"
     dropout: float = 0.0
 
 

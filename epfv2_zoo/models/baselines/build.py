@@ -48,7 +48,7 @@ def build_epfv1(cfg: EPFv2Config) -> EPFv1:
     j = skeleton.num_joints
     backbone = build_backbone(cfg.backbone, cfg.image_size)
     return EPFv1(
-        cfg, skeleton=skeleton, backbone=backbone, projection=FeatureProjection(backbone.out_channels, d.dim),
+        cfg, skeleton=skeleton, backbone=backbone, projection=FeatureProjection(backbone.out_channels, d.dim, kind=d.neck),
         proposal_mlp=MLP(cfg.num_views * d.dim, opts.proposal_hidden_dim, j * 3, num_layers=opts.proposal_layers),
         query=JointQueryEncoder(j, d.dim),
         layers=nn.ModuleList(PRFormerLayer(d.dim, d.num_heads, cfg.num_views, opts.num_points, d.ffn_dim, d.dropout)
@@ -80,7 +80,7 @@ def build_egobody3m_lstm(cfg: EPFv2Config) -> EgoBody3MLSTM:
     lstm = nn.LSTM(cfg.num_views * opts.latent_dim + dim, opts.hidden_dim, num_layers=opts.num_layers,
                    batch_first=True, dropout=opts.dropout if opts.num_layers > 1 else 0.0)
     return EgoBody3MLSTM(
-        cfg, skeleton=skeleton, backbone=backbone, projection=FeatureProjection(backbone.out_channels, dim),
+        cfg, skeleton=skeleton, backbone=backbone, projection=FeatureProjection(backbone.out_channels, dim, kind=cfg.decoder.neck),
         view_latents=ViewLatents(dim * h * w, opts.latent_dim, cfg.num_views, opts.view_specific),
         query=query, lstm=lstm, head=nn.Linear(opts.hidden_dim, skeleton.num_joints * 3))
 
