@@ -5,7 +5,10 @@ Run: ``.venv/bin/python benchmarks/train_test_gap.py CKPT [--clips 24] [--joints
 spread evenly over each split of the checkpoint's recipe (rendered at the model's input size), batch forward (not
 streamed, unlike ``epfv2 evaluate``), and prints per split the MPJPE over all joints and over the joints whose name
 contains ``--joints``, for the refined pose and for the proposal stage, beside the same joints' error of the split's
-own mean pose over those clips (cm, headset frame).
+own mean pose over those clips (cm, headset frame). A second line per split breaks the refined error of those joints
+down by how many views see the joint (``visibility``: in front of the camera and inside the image), with each count's
+share of the joint-frames: a joint missed as widely where every view sees it as where none does is not limited by
+the cameras.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     for split in ("train", "test"):
         data = SyntheticEgoDataset(cfg, split)
         picks = torch.linspace(0, len(data) - 1, min(args.clips, len(data))).long().tolist()
-        refined, proposal, truth = [], [], []
+        refined, proposal, truth, seen = [], [], [], []
         with torch.no_grad():
             for start in range(0, len(picks), 4):
                 batch = collate_batches([data[i] for i in picks[start:start + 4]])
@@ -43,6 +46,7 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
                 refined.append(out.joints_headset.flatten(0, 1))
                 proposal.append(out.proposal.flatten(0, 1))
                 truth.append(batch.joints_headset.flatten(0, 1))
+                seen.append(batch.visibility.sum(dim=2).flatten(0, 1))  # (B*T, J): views that see each joint
         target = torch.cat(truth)
         errors = {"refined": (torch.cat(refined) - target).norm(dim=-1) * 100,
                   "proposal": (torch.cat(proposal) - target).norm(dim=-1) * 100,
@@ -50,6 +54,15 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
         rows[split] = {f"{kind} {part}": float((err if part == "all" else err[:, chosen]).mean())
                        for kind, err in errors.items() for part in ("all", args.joints)}
         print(f"{split:5s} ({len(picks)} clips): " + ", ".join(f"{k} {v:.2f}" for k, v in rows[split].items()))
+        views, chosen_refined = torch.cat(seen)[:, chosen], errors["refined"][:, chosen]
+        by_views = []
+        for count in range(int(views.max()) + 1):
+            mask = views == count
+            if mask.any():
+                share = 100 * float(mask.float().mean())
+                rows[split][f"refined {args.joints}, seen in {count} views"] = float(chosen_refined[mask].mean())
+                by_views.append(f"{count} views ({share:.0f}%) {float(chosen_refined[mask].mean()):.2f}")
+        print(f"{'':5s} refined {args.joints} by the views that see it: " + ", ".join(by_views))
     return rows
 
 
