@@ -68,7 +68,8 @@ class DecoderConfig:
     value_position: bool = False
     #: The projection of backbone features to ``dim`` (:class:`~epfv2_zoo.models.backbones.FeatureProjection`):
     #: ``linear`` (1x1 convolution + GroupNorm) or ``conv`` (3x3 convolution, GELU, 1x1; a non-linear neck whose
-    #: tokens a single query's linear keys can pick a joint out of). The paper does not describe its neck.
+    #: a trainable non-linearity before the single query's linear keys; docs/results/weights.md measures it). The paper
+    #: does not describe its neck.
     neck: Literal["linear", "conv"] = "linear"
     dropout: float = 0.0
 

@@ -16,7 +16,8 @@ class FeatureProjection(nn.Module):
     ``kind="conv"`` makes it a small non-linear neck: a 3x3 convolution to ``dim`` channels, GroupNorm and GELU, then
     a 1x1 convolution and GroupNorm. The single pose query scores each token linearly (Eq. 7's keys); a backbone that
     encodes a joint non-linearly across neighbouring tokens (a heatmap-trained stride-16 level, whose heatmap head
-    needs two deconvolutions) then gets tokens a linear key can pick the joint out of.
+    needs two deconvolutions) gets a trainable non-linearity before those keys. Measured on MobileNetV4-S's stage 2
+    it did not help (docs/results/weights.md, fourth round); the default stays ``linear``.
 
     GroupNorm with ``num_groups`` groups (32 by default, or fewer so that it divides ``dim``) normalises
     over channels per position group and is independent of the batch size, unlike BatchNorm, so frozen
