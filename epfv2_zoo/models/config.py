@@ -67,7 +67,7 @@ class DecoderConfig:
     #: not where it is, and the single pose query can only read position through the values.
     value_position: bool = False
     #: The projection of backbone features to ``dim`` (:class:`~epfv2_zoo.models.backbones.FeatureProjection`):
-    #: ``linear`` (1x1 convolution + GroupNorm) or ``conv`` (3x3 convolution, GELU, 1x1; a non-linear neck whose
+    #: ``linear`` (1x1 convolution + GroupNorm) or ``conv`` (3x3 convolution, GELU, 1x1: a non-linear neck,
     #: a trainable non-linearity before the single query's linear keys; docs/results/weights.md measures it). The paper
     #: does not describe its neck.
     neck: Literal["linear", "conv"] = "linear"
