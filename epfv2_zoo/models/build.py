@@ -12,7 +12,7 @@ from torch import nn
 from epfv2_zoo.body import get_skeleton
 from epfv2_zoo.layers.decoder_layer import PoseDecoderLayer
 from epfv2_zoo.layers.position_encoding import PositionEncoding2D
-from epfv2_zoo.models.backbones import FeatureProjection, build_backbone
+from epfv2_zoo.models.backbones import build_encoder
 from epfv2_zoo.models.baselines.build import BUILDERS
 from epfv2_zoo.models.config import EPFv2Config
 from epfv2_zoo.models.epfv2 import EPFv2
@@ -48,12 +48,12 @@ def _build_epfv2(cfg: EPFv2Config) -> EPFv2:
         raise ValueError("each decoder stage needs at least one layer")
     skeleton = get_skeleton(cfg.skeleton)
     d = cfg.decoder
-    backbone = build_backbone(cfg.backbone, cfg.image_size)
+    backbone, projection = build_encoder(cfg.backbone, cfg.image_size, d.dim, d.neck)
     return EPFv2(
         cfg,
         skeleton=skeleton,
         backbone=backbone,
-        projection=FeatureProjection(backbone.out_channels, d.dim, kind=d.neck),
+        projection=projection,
         position_encoding=PositionEncoding2D(
             d.dim, kind=d.position_encoding,
             max_hw=(cfg.image_size[0] // backbone.reduction, cfg.image_size[1] // backbone.reduction)),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from epfv2_zoo.models.backbones.base import Backbone
 from epfv2_zoo.models.backbones.config import BackboneConfig
+from epfv2_zoo.models.backbones.projection import FeatureProjection
 from epfv2_zoo.models.backbones.registry import get_backbone_spec
 from epfv2_zoo.models.backbones.timm_cnn import TimmCNNBackbone
 from epfv2_zoo.models.backbones.timm_vit import TimmViTBackbone
@@ -26,3 +27,11 @@ def build_backbone(config: BackboneConfig, image_size: tuple[int, int] | None = 
         image_size = (int(size[0]), int(size[1]))
     spec = get_backbone_spec(config.name)
     return _BUILDERS[spec.kind](spec, config, image_size)
+
+
+def build_encoder(config: BackboneConfig, image_size: tuple[int, int], dim: int,
+                  neck: str = "linear") -> tuple[Backbone, FeatureProjection]:
+    """The backbone for ``image_size`` and its projection to ``dim`` channels (``neck``: a
+    :class:`~epfv2_zoo.models.backbones.projection.FeatureProjection` kind), as every network of the zoo uses them."""
+    backbone = build_backbone(config, image_size)
+    return backbone, FeatureProjection(backbone.out_channels, dim, kind=neck)

@@ -15,7 +15,7 @@ from torch import nn
 from epfv2_zoo.body import get_skeleton
 from epfv2_zoo.layers.mlp import MLP
 from epfv2_zoo.layers.prformer_layer import PRFormerLayer
-from epfv2_zoo.models.backbones import FeatureProjection, build_backbone
+from epfv2_zoo.models.backbones import build_encoder
 from epfv2_zoo.models.baselines.epfv1 import EPFv1, JointQueryEncoder
 from epfv2_zoo.models.baselines.lstm import EgoBody3MLSTM, ViewLatents
 from epfv2_zoo.models.config import EPFv1Config, EPFv2Config, LSTMConfig
@@ -46,9 +46,9 @@ def build_epfv1(cfg: EPFv2Config) -> EPFv1:
              "query__identity_dim=0")
     opts, d, skeleton = cfg.epfv1, cfg.decoder, get_skeleton(cfg.skeleton)
     j = skeleton.num_joints
-    backbone = build_backbone(cfg.backbone, cfg.image_size)
+    backbone, projection = build_encoder(cfg.backbone, cfg.image_size, d.dim, d.neck)
     return EPFv1(
-        cfg, skeleton=skeleton, backbone=backbone, projection=FeatureProjection(backbone.out_channels, d.dim, kind=d.neck),
+        cfg, skeleton=skeleton, backbone=backbone, projection=projection,
         proposal_mlp=MLP(cfg.num_views * d.dim, opts.proposal_hidden_dim, j * 3, num_layers=opts.proposal_layers),
         query=JointQueryEncoder(j, d.dim),
         layers=nn.ModuleList(PRFormerLayer(d.dim, d.num_heads, cfg.num_views, opts.num_points, d.ffn_dim, d.dropout)
@@ -74,13 +74,13 @@ def build_egobody3m_lstm(cfg: EPFv2Config) -> EgoBody3MLSTM:
     _require(cfg.epfv1 is None, cfg, "the epfv1 section belongs to architecture 'epfv1'; remove it")
     _require(cfg.decoder.refine_layers == 0, cfg, "has no transformer layers (an LSTM); set decoder__refine_layers=0")
     opts, dim, skeleton = cfg.lstm, cfg.decoder.dim, get_skeleton(cfg.skeleton)
-    backbone = build_backbone(cfg.backbone, cfg.image_size)
+    backbone, projection = build_encoder(cfg.backbone, cfg.image_size, dim, cfg.decoder.neck)
     h, w = (s // backbone.reduction for s in cfg.image_size)
     query = PoseQuery(cfg.query, dim, cfg.num_views)
     lstm = nn.LSTM(cfg.num_views * opts.latent_dim + dim, opts.hidden_dim, num_layers=opts.num_layers,
                    batch_first=True, dropout=opts.dropout if opts.num_layers > 1 else 0.0)
     return EgoBody3MLSTM(
-        cfg, skeleton=skeleton, backbone=backbone, projection=FeatureProjection(backbone.out_channels, dim, kind=cfg.decoder.neck),
+        cfg, skeleton=skeleton, backbone=backbone, projection=projection,
         view_latents=ViewLatents(dim * h * w, opts.latent_dim, cfg.num_views, opts.view_specific),
         query=query, lstm=lstm, head=nn.Linear(opts.hidden_dim, skeleton.num_joints * 3))
 
