@@ -17,7 +17,7 @@ from epfv2_zoo.data.synthetic import SyntheticConfig, SyntheticEgoDataset
 from epfv2_zoo.models.encoder_io import EncoderLoadError, apply_encoder_init, load_pretrained_encoder
 from epfv2_zoo.models.registry import create_model
 from epfv2_zoo.train.config import OptimConfig
-from epfv2_zoo.train.heatmap import HeatmapPretrain, heatmap_argmax, heatmap_pixel_map, render_heatmaps
+from epfv2_zoo.train.heatmap import HeatmapHead, HeatmapPretrain, heatmap_argmax, heatmap_pixel_map, render_heatmaps
 
 from epfv2_zoo.recipes import RECIPES_DIR as RECIPES
 SYN = SyntheticConfig(image_size=(64, 80), clip_len=2, stride=2, sequence_length=8, train_sequences=1,
@@ -72,8 +72,9 @@ def test_targets_mask_invisible_joints(batch):
 
 
 # ------------------------------------------------------------------------------------------------ training
-def test_training_steps_reduce_loss(batch):
-    m = _module()
+@pytest.mark.parametrize("kind", ["deconv", "linear"])
+def test_training_steps_reduce_loss(batch, kind):
+    m = _module(head=kind)
     opt = m.configure_optimizers()["optimizer"]
     target, weight = m.targets(batch)
     losses = []
@@ -84,6 +85,24 @@ def test_training_steps_reduce_loss(batch):
         opt.step()
         losses.append(float(loss.detach()))
     assert losses[-1] < 0.8 * losses[0], losses
+
+
+def test_linear_head_reads_each_heatmap_cell_from_its_own_token():
+    torch.manual_seed(0)
+    head = HeatmapHead(8, 3, reduction=16, heatmap_stride=4.0, kind="linear")
+    assert head.num_upsample == 2 and head.num_joints == 3
+    torch.nn.init.normal_(head.out.weight)  # away from the near-zero init, so a dependence shows
+    feats = torch.randn(1, 8, 2, 3, requires_grad=True)
+    maps = head(feats, (8, 12))
+    assert maps.shape == (1, 3, 8, 12)
+    (grad,) = torch.autograd.grad(maps[0, :, 5, 7].sum(), feats)  # cell (5, 7) lies in token (5 // 4, 7 // 4)
+    touched = grad.abs().sum(1)[0] > 0
+    assert touched.nonzero().tolist() == [[1, 1]]
+    # Linear in the features: doubling them doubles the maps' departure from the bias-only maps.
+    zero = head(torch.zeros_like(feats), (8, 12))
+    torch.testing.assert_close(head(2 * feats, (8, 12)) - zero, 2 * (maps - zero))
+    with pytest.raises(ValueError, match="kind"):
+        HeatmapHead(8, 3, reduction=16, heatmap_stride=4.0, kind="mlp")
 
 
 def test_image_size_is_checked(batch):

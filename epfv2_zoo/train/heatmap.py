@@ -1,7 +1,7 @@
 """Encoder pre-training on per-view 2D joint heatmaps (EgoPoseFormer v1's recipe), as a Lightning "system".
 
 The image encoder of a registered architecture (its :class:`~epfv2_zoo.models.backbones.BackboneConfig`) plus a light
-head (stride-2 deconvolutions, then a 1x1 convolution) predicts one heatmap per joint for every view of every frame;
+head (stride-2 deconvolutions then a 1x1 convolution, or one linear 1x1 convolution and a pixel shuffle) predicts one heatmap per joint for every view of every frame;
 the backbone is then loaded into an EPFv2 with :func:`epfv2_zoo.models.encoder_io.load_pretrained_encoder`.
 
 Conventions (stated once here):
@@ -92,42 +92,64 @@ def heatmap_argmax(heatmaps: Tensor) -> Tensor:
     return torch.stack([idx % w, torch.div(idx, w, rounding_mode="floor")], dim=-1).to(heatmaps.dtype)
 
 
-class HeatmapHead(nn.Module):
-    """Backbone features -> ``num_joints`` heatmaps (SimpleBaseline-style, lighter).
+#: Heatmap head kinds: ``deconv`` (SimpleBaseline-style upsampling) or ``linear`` (one 1x1 convolution + pixel shuffle).
+HEAD_KINDS = ("deconv", "linear")
 
-    ``num_upsample`` = ``floor(log2(reduction / heatmap_stride))`` blocks of ``ConvTranspose2d(k=4, s=2, p=1)`` +
-    BatchNorm + ReLU (e.g. 3 for ResNet-18's stride 32 -> stride 4, 2 for timm's test_resnet level -2 at stride 16),
-    a 3x3 conv block, then a 1x1 conv to the joints (initialised near zero); a bilinear resize fixes any remaining size difference.
+
+class HeatmapHead(nn.Module):
+    """Backbone features -> ``num_joints`` heatmaps.
+
+    ``num_upsample`` = ``floor(log2(reduction / heatmap_stride))`` (e.g. 2 for stride 16 -> stride 4); a bilinear
+    resize fixes any remaining size difference. ``kind``:
+
+    * ``deconv`` (SimpleBaseline-style, lighter): ``num_upsample`` blocks of ``ConvTranspose2d(k=4, s=2, p=1)`` +
+      BatchNorm + ReLU, a 3x3 conv block, then a 1x1 conv to the joints.
+    * ``linear``: a single 1x1 conv to ``num_joints * s^2`` channels and a pixel shuffle by ``s = 2^num_upsample``:
+      every heatmap value is a linear function of one backbone token. The backbone then has to make each stride-``s``
+      token say, linearly, which joints lie in it and where: the form that EPFv2's 1x1 neck and the single query's
+      linear keys and values (Eq. 7) can read. The deconvolution head's non-linear upsampling lets the tokens leave
+      that to the head.
+
+    The last layer is initialised near zero (SimpleBaseline), so the first losses are those of an empty prediction.
 
     Args:
         in_channels: backbone channels.
         num_joints: J.
         reduction: backbone stride in pixels.
         heatmap_stride: input pixels per heatmap pixel (image size / heatmap size).
-        channels: width of the deconvolution layers.
+        channels: width of the deconvolution layers (``deconv`` only).
+        kind: ``deconv`` or ``linear``.
     """
 
     def __init__(self, in_channels: int, num_joints: int, reduction: int, heatmap_stride: float,
-                 channels: int = 256) -> None:
+                 channels: int = 256, kind: str = "deconv") -> None:
         super().__init__()
+        if kind not in HEAD_KINDS:
+            raise ValueError(f"heatmap head kind must be one of {HEAD_KINDS}, got {kind!r}")
         n = max(int(math.floor(math.log2(reduction / heatmap_stride) + 1e-6)), 0)
-        layers: list[nn.Module] = []
-        c = in_channels
-        for _ in range(n):
-            layers += [nn.ConvTranspose2d(c, channels, 4, stride=2, padding=1, bias=False), nn.BatchNorm2d(channels),
+        self.num_joints, self.num_upsample, self.kind = num_joints, n, kind
+        if kind == "linear":
+            self.body = nn.Identity()
+            self.out = nn.Conv2d(in_channels, num_joints * 4 ** n, 1)
+            self.shuffle = nn.PixelShuffle(2 ** n)
+        else:
+            layers: list[nn.Module] = []
+            c = in_channels
+            for _ in range(n):
+                layers += [nn.ConvTranspose2d(c, channels, 4, stride=2, padding=1, bias=False),
+                           nn.BatchNorm2d(channels), nn.ReLU(inplace=True)]
+                c = channels
+            layers += [nn.Conv2d(c, channels, 3, padding=1, bias=False), nn.BatchNorm2d(channels),
                        nn.ReLU(inplace=True)]
-            c = channels
-        layers += [nn.Conv2d(c, channels, 3, padding=1, bias=False), nn.BatchNorm2d(channels), nn.ReLU(inplace=True)]
-        self.body = nn.Sequential(*layers)
-        self.out = nn.Conv2d(channels, num_joints, 1)
-        # SimpleBaseline's init: near-zero maps at the start, so the first losses are those of an empty prediction.
+            self.body = nn.Sequential(*layers)
+            self.out = nn.Conv2d(channels, num_joints, 1)
+            self.shuffle = nn.Identity()
         nn.init.normal_(self.out.weight, std=1e-3)
         nn.init.zeros_(self.out.bias)
-        self.num_upsample = n
 
     def forward(self, features: Tensor, heatmap_size: tuple[int, int]) -> Tensor:
         """``(N, in_channels, h', w')`` -> ``(N, J, h, w)``."""
-        x = self.out(self.body(features))
+        x = self.shuffle(self.out(self.body(features)))
         if tuple(x.shape[-2:]) != tuple(heatmap_size):
             x = F.interpolate(x, size=tuple(heatmap_size), mode="bilinear", align_corners=False)
         return x
@@ -144,7 +166,8 @@ class HeatmapPretrain(FusedAwareClipping, L.LightningModule):
         loss_weight: multiplier of the MSE (EPFv1: 10).
         invisible_weight: loss weight of the all-zero maps of invisible / uncounted joints (0: masked).
         joints: indices into the architecture's skeleton of the joints to predict (default: all of them).
-        head_channels: width of the heatmap head.
+        head_channels: width of the heatmap head (``deconv``).
+        head: the head's kind, ``deconv`` or ``linear`` (:class:`HeatmapHead`).
         optim: AdamW and its learning-rate schedule (EPFv1 heatmap stage: weight decay 5e-3).
         recipe: free-text name of the recipe, stored in checkpoints.
     """
@@ -155,7 +178,7 @@ class HeatmapPretrain(FusedAwareClipping, L.LightningModule):
     def __init__(self, arch: str = "epfv2-tiny", overrides: dict[str, Any] | None = None,
                  heatmap_size: tuple[int, int] | None = None, sigma: float = 2.0, loss_weight: float = 10.0,
                  invisible_weight: float = 0.0, joints: list[int] | None = None, head_channels: int = 256,
-                 optim: OptimConfig | None = None, recipe: str | None = None) -> None:
+                 head: str = "deconv", optim: OptimConfig | None = None, recipe: str | None = None) -> None:
         super().__init__()
         self.save_hyperparameters()
         cfg = get_config(arch, **(overrides or {}))
@@ -178,7 +201,7 @@ class HeatmapPretrain(FusedAwareClipping, L.LightningModule):
         self.recipe = recipe
         self.backbone = build_backbone(self.backbone_config, self.image_size)
         stride = self.image_size[0] / self.heatmap_size[0]
-        self.head = HeatmapHead(self.backbone.out_channels, j, self.backbone.reduction, stride, head_channels)
+        self.head = HeatmapHead(self.backbone.out_channels, j, self.backbone.reduction, stride, head_channels, head)
         self.pixel_map = heatmap_pixel_map(self.image_size, self.heatmap_size)
         self._val_sum = torch.zeros((), dtype=torch.float64)
         self._val_count = torch.zeros((), dtype=torch.float64)
@@ -216,8 +239,8 @@ class HeatmapPretrain(FusedAwareClipping, L.LightningModule):
             vis = vis & batch.frame_valid[:, :, None, None].bool()
         if self.joints is not None:
             uv, vis = uv[..., self.joints, :], vis[..., self.joints]
-        if uv.shape[-2] != self.head.out.out_channels:
-            raise ValueError(f"the head predicts {self.head.out.out_channels} joints but the batch has {uv.shape[-2]}; "
+        if uv.shape[-2] != self.head.num_joints:
+            raise ValueError(f"the head predicts {self.head.num_joints} joints but the batch has {uv.shape[-2]}; "
                              "the architecture's skeleton (or joints) must match the data")
         return uv, vis
 
