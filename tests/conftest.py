@@ -116,6 +116,30 @@ def write_checkpoint():
     return _write_checkpoint
 
 
+def _write_stage1_checkpoint(path: Path, image_size: tuple[int, int] = (64, 80)) -> Path:
+    import lightning as L
+    from torch.utils.data import DataLoader
+
+    from epfv2_zoo.data.batch import collate_batches
+    from epfv2_zoo.data.synthetic import SyntheticConfig, SyntheticEgoDataset
+    from epfv2_zoo.train.heatmap import HeatmapPretrain
+
+    data = SyntheticEgoDataset(SyntheticConfig(image_size=image_size, clip_len=1, sequence_length=2,
+                                               train_sequences=1, val_sequences=0, test_sequences=0), "train")
+    module = HeatmapPretrain("epfv2-tiny", overrides={"image_size": list(image_size)}, head_channels=8)
+    trainer = L.Trainer(max_steps=1, accelerator="cpu", logger=False, enable_checkpointing=False,
+                        enable_progress_bar=False, enable_model_summary=False)
+    trainer.fit(module, DataLoader([collate_batches([data[0]])], batch_size=None))
+    trainer.save_checkpoint(path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def write_stage1_checkpoint():
+    """``(path, image_size=(64, 80)) -> path``: a HeatmapPretrain (stage 1) checkpoint of epfv2-tiny after one step."""
+    return _write_stage1_checkpoint
+
+
 @pytest.fixture(scope="session")
 def facts():
     """``(name, repo_id, status="published", revision=None, files=None) -> dict``: a facts-file mapping."""
