@@ -1,9 +1,11 @@
 """Per-joint 2D error of a heatmap pre-training checkpoint (stage 1) on synthetic test frames: which joints its
 encoder localises.
 
-Run: ``.venv/bin/python benchmarks/heatmap_joint_errors.py CKPT [--limb-layers] [--sequences 4]``. Prints, per joint,
-the median distance (input-image pixels) between the heatmap argmax and the label over the views where the joint is
-visible, and how often it is visible; the test split is rendered at the checkpoint's input size.
+Run: ``.venv/bin/python benchmarks/heatmap_joint_errors.py CKPT [--limb-layers] [--sequences 4] [--far 16]``. Prints,
+per joint, the median and the mean distance (input-image pixels) between the heatmap argmax and the label over the
+views where the joint is visible, the share of those views where it is more than ``--far`` px off (a median hides a
+joint that is found in most views and mistaken for another in the rest), and how often it is visible; the test split
+is rendered at the checkpoint's input size.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 import argparse
 
 
-def main(argv: list[str] | None = None) -> dict[str, float]:
+def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     import torch
 
     from epfv2_zoo.body import get_skeleton
@@ -24,6 +26,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("checkpoint", help="a HeatmapPretrain checkpoint (.ckpt)")
     parser.add_argument("--limb-layers", action="store_true", help="test motion with limb layers")
     parser.add_argument("--sequences", type=int, default=4, help="test sequences (32 frames, every 4th scored)")
+    parser.add_argument("--far", type=float, default=16.0, help="px beyond which a view's estimate counts as far off")
     args = parser.parse_args(argv)
     module = HeatmapPretrain.load_from_checkpoint(args.checkpoint, map_location="cpu").eval()
     cfg = SyntheticConfig(image_size=module.image_size, clip_len=1, stride=4, sequence_length=32, train_sequences=0,
@@ -43,9 +46,14 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     out = {}
     print(f"{args.checkpoint}: {len(test)} frames x 4 views at {module.image_size[0]}x{module.image_size[1]}")
     for j, name in enumerate(names):
-        median = float(err[:, j][vis[:, j]].median()) if vis[:, j].any() else float("nan")
-        out[name] = median
-        print(f"  {name:22s} median {median:6.1f} px   visible in {float(vis[:, j].float().mean()):.2f} of the views")
+        seen = err[:, j][vis[:, j]]
+        out[name] = {"median": float(seen.median()) if len(seen) else float("nan"),
+                     "mean": float(seen.mean()) if len(seen) else float("nan"),
+                     "far": float((seen > args.far).float().mean()) if len(seen) else float("nan"),
+                     "visible": float(vis[:, j].float().mean())}
+        row = out[name]
+        print(f"  {name:22s} median {row['median']:6.1f} px, mean {row['mean']:6.1f}, over {args.far:g} px in "
+              f"{row['far']:.2f}   visible in {row['visible']:.2f} of the views")
     print(f"  all visible joints: mean {float(err[vis].mean()):.2f} px")
     return out
 
