@@ -114,6 +114,8 @@ def _with_new_data_fields(flat: dict) -> dict:
         flat.setdefault("model.init_args.optim.backbone_lr_scale", 1.0)
     if "model.init_args.freeze_backbone" in flat:  # EPFv2Supervised and its subclasses
         flat.setdefault("model.init_args.performance", None)
+    if "model.init_args.head_channels" in flat:  # HeatmapPretrain
+        flat.setdefault("model.init_args.head", "deconv")
     return flat
 
 
