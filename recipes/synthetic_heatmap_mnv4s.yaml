@@ -4,12 +4,14 @@
 # From random init (no ImageNet weights offline). synthetic_mnv4s then loads the backbone, frozen:
 #   epfv2 fit --config synthetic_heatmap_mnv4s
 #   epfv2 fit --config synthetic_mnv4s      # encoder_from: runs/synthetic_heatmap_mnv4s/checkpoints/last.ckpt
+# 1024 sequences, 4000 steps: 63 min on one core beside another job, the first ~20 rendering the sequences into memory
+# (2.7 GB of 8-bit images); validation 2D error 8.05 / 5.98 / 4.99 / 4.98 px at steps 1000-4000 (docs/results/weights.md).
 base:                              # merged first (epfv2_zoo/recipes/__init__.py)
   - base/trainer_cpu
 trainer:
-  max_steps: 2000                  # optimiser steps (0.85 s a step on 2 cores alone; 8.21 px: docs/results/weights.md)
+  max_steps: 4000                  # optimiser steps (4.98 px at 4000, 8.54 px with 192 sequences at 2000: docs/results/weights.md)
   max_time: "00:01:50:00"          # hard wall-clock bound (dd:hh:mm:ss); resume with --ckpt_path last
-  val_check_interval: 500          # validate every N training steps
+  val_check_interval: 1000         # validate every N training steps
 model:
   class_path: epfv2_zoo.train.heatmap.HeatmapPretrain
   init_args:
@@ -35,7 +37,7 @@ data:
       clip_len: 1                  # frames per clip: heatmaps are per frame
       stride: 2                    # frames between clip starts
       sequence_length: 32          # frames per synthetic sequence
-      train_sequences: 192         # distinct subjects x motions (the same as synthetic_mnv4s)
+      train_sequences: 1024        # distinct subjects x motions (192, synthetic_mnv4s's, over-fit: wrists off in 30% of views)
       val_sequences: 2
       test_sequences: 1
       limb_layers: true            # arms and legs move on their own clock (motion_layers.py)

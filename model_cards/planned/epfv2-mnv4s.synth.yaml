@@ -17,8 +17,8 @@ training_data: 'The built-in synthetic egocentric rig (epfv2_zoo.data.synthetic:
   real data. The motion is the classic ten activities with limb layers: arm and leg motion drawn on its own clock, which
   the headset trajectory does not announce (epfv2_zoo/data/synthetic/motion_layers.py). Two stages, as in the paper:
   the MobileNetV4-S image encoder was first trained from random initialisation on 2D joint heatmaps of the synthetic
-  views (recipe synthetic_heatmap_mnv4s), then frozen while the EPFv2 decoder and heads trained on 192 synthetic
-  sequences (recipe synthetic_mnv4s), both on 2 CPU cores.'
+  views of 1024 sequences (recipe synthetic_heatmap_mnv4s, 4000 steps), then frozen while the EPFv2 decoder and heads
+  trained on 192 synthetic sequences (recipe synthetic_mnv4s, 6000 steps), both on 2 CPU cores.'
 datasets: []
 teacher: null
 license: apache-2.0
@@ -26,8 +26,9 @@ license_name: null
 license_link: null
 summary: EgoPoseFormer v2 with a MobileNetV4-Conv-Small image encoder, the paper's lightweight deployment model, at a
   CPU-trainable size - 4 monochrome headset views of 128x160 (the paper's 256x320 halved), C = 128, one proposal and
-  one refinement layer, causal temporal attention over 8 frames, the FK parameter head with per-joint uncertainty and
-  the headset query; EgoBody3M's 26-joint body.
+  one refinement layer, causal temporal attention over 8 frames, the kpt refinement head (offsets on the proposal,
+  the paper's ablation 1, so no joint rotations or body scales) with per-joint uncertainty and the headset query;
+  EgoBody3M's 26-joint body.
 intended_use: 'A paper-architecture model to try, stream, export and fine-tune without a GPU: `epfv2 demo --model
   epfv2-mnv4s`, `epfv2 track` on a recording of the synthetic rig, ONNX export and the torch-free runtime; a
   starting point for fine-tuning (at 128x160, or at another size with its position grid unchanged: a CNN).'
