@@ -57,7 +57,7 @@ NEW = {"synthetic_heatmap_mnv4s": "stage 1 of EPFv2 MobileNetV4-S"}
 ADDED = {name: (name.removesuffix("_wide"), {"data.init_args.config.motion_kinds": "wide",
                                               "data.init_args.config.held_out_kinds": ["crawl", "jump"],
                                               "data.init_args.config.held_out_sequences": 8})
-         for name in ("synthetic_heatmap_wide", "synthetic_small_wide")}
+         for name in ("synthetic_heatmap_wide", "synthetic_small_wide", "synthetic_mnv4s_wide")}
 ADDED["synthetic_small_wide"][1]["model.init_args.encoder_from"] = "runs/synthetic_heatmap_wide/checkpoints/last.ckpt"
 #: The Table 1 baselines: an EPFv2 recipe with another architecture, nothing else.
 ADDED.update({name: (base, {"model.init_args.arch": arch}) for name, base, arch in (

@@ -48,7 +48,8 @@ FAST_DEV_RUN = {
 LARGE = {name: ("smoke_data", {**SIZE, "backbone__pretrained": False}, ["--trainer.precision", "32-true"])
          for name in ("egobody3m_dinov3_b_teacher", "egobody3m_dinov3_l_teacher")}
 OWN_TESTS = {"synthetic_heatmap", "heatmap_pretrain_r18", "synthetic_pseudo_label", "synthetic_als_offline_r18",
-             "synthetic_heatmap_wide", "synthetic_small_wide", "synthetic_heatmap_mnv4s", "synthetic_mnv4s"}
+             "synthetic_heatmap_wide", "synthetic_small_wide", "synthetic_heatmap_mnv4s", "synthetic_mnv4s",
+             "synthetic_mnv4s_wide"}
 
 
 def test_every_recipe_is_covered():
@@ -133,6 +134,13 @@ def test_mnv4s_recipes_run_both_stages_with_limb_layers(tmp_path):
     assert ckpt.recipe == "synthetic_mnv4s" and ckpt.model_config.image_size == (128, 160)
     # the data states no size of its own: epfv2 fit gave it the model's (a wrong size would have failed the step)
     assert data["limb_layers"] is True and data["image_size"] is None
+    # the wide variant: the same stage 2 from the same encoder on the wide motion, crawling and jumping held out
+    assert main(["fit", "--config", str(RECIPES_DIR / "synthetic_mnv4s_wide.yaml"), "--model.init_args.encoder_from",
+                 encoder, "--trainer.default_root_dir", str(tmp_path / "mnv4s_wide"), *TINY_RUN]) == 0
+    wide = read_checkpoint(tmp_path / "mnv4s_wide" / "checkpoints" / "last.ckpt")
+    data = yaml.safe_load(wide.run_config)["data"]["init_args"]["config"]
+    assert wide.recipe == "synthetic_mnv4s_wide" and wide.model_config.heads.refine == "kpt"
+    assert data["motion_kinds"] == "wide" and data["held_out_kinds"] == ["crawl", "jump"]
 
 
 @pytest.mark.parametrize("recipe, architecture", [("synthetic_epfv1_small", "epfv1"),
