@@ -108,7 +108,8 @@ class HeatmapHead(nn.Module):
       every heatmap value is a linear function of one backbone token. The backbone then has to make each stride-``s``
       token say, linearly, which joints lie in it and where: the form that EPFv2's 1x1 neck and the single query's
       linear keys and values (Eq. 7) can read. The deconvolution head's non-linear upsampling lets the tokens leave
-      that to the head.
+      that to the head. Measured on MobileNetV4-S, the stage 2 on it was no better (docs/results/weights.md,
+      fifth round); the default stays ``deconv``.
 
     The last layer is initialised near zero (SimpleBaseline), so the first losses are those of an empty prediction.
 
