@@ -1,8 +1,9 @@
 """Encoder pre-training on per-view 2D joint heatmaps (EgoPoseFormer v1's recipe), as a Lightning "system".
 
 The image encoder of a registered architecture (its :class:`~epfv2_zoo.models.backbones.BackboneConfig`) plus a light
-head (stride-2 deconvolutions then a 1x1 convolution, or one linear 1x1 convolution and a pixel shuffle) predicts one heatmap per joint for every view of every frame;
-the backbone is then loaded into an EPFv2 with :func:`epfv2_zoo.models.encoder_io.load_pretrained_encoder`.
+head (:class:`HeatmapHead`: stride-2 deconvolutions then a 1x1 convolution, or one 1x1 convolution and a pixel
+shuffle) predicts one heatmap per joint for every view of every frame; the backbone is then loaded into an EPFv2 with
+:func:`epfv2_zoo.models.encoder_io.load_pretrained_encoder`.
 
 Conventions (stated once here):
 
