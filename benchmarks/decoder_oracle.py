@@ -53,7 +53,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
     from epfv2_zoo.train.heatmap import HeatmapPretrain
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--recipe", default="synthetic_mnv4s", help="a stage-2 synthetic recipe (default synthetic_mnv4s)")
+    parser.add_argument("--recipe", default="synthetic_mnv4s",
+                        help="a stage-2 synthetic recipe (default synthetic_mnv4s)")
     parser.add_argument("--heatmap", default=None, help="tokens from this stage-1 checkpoint's heatmaps, not labels")
     parser.add_argument("--steps", type=int, default=3000, help="optimiser steps (default 3000)")
     parser.add_argument("--batch-size", type=int, default=4, help="clips a step (default 4)")
@@ -123,7 +124,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
         for batch in loader:
             current["batch"] = batch
             out = model(batch)
-            loss = sum((pred - batch.joints_headset).abs().sum(-1).mean() for pred in (out.proposal, out.joints_headset))
+            loss = sum((pred - batch.joints_headset).abs().sum(-1).mean()
+                       for pred in (out.proposal, out.joints_headset))
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
