@@ -1,8 +1,9 @@
 """EPFv2's decoder trained on oracle tokens instead of image features: can the single pose query learn a joint (the
 wrists) when every view's tokens say which joints lie where, and how far do an encoder's own heatmaps fall short?
 
-Run: ``.venv/bin/python benchmarks/decoder_oracle.py [--recipe synthetic_mnv4s] [--steps 3000] [--heatmap CKPT]``.
-The recipe's architecture and overrides build the model; its backbone and neck are replaced by tokens on the
+Run: ``.venv/bin/python benchmarks/decoder_oracle.py [--recipe synthetic_mnv4s] [--steps 3000] [--heatmap CKPT]
+[--refine-head kpt|param]``. The recipe's architecture and overrides build the model (``--refine-head`` replaces its
+refinement head); its backbone and neck are replaced by tokens on the
 backbone's token grid (stride ``image / grid``), one channel per joint, embedded to C by a trainable
 Linear + LayerNorm:
 
@@ -56,6 +57,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
     parser.add_argument("--recipe", default="synthetic_mnv4s",
                         help="a stage-2 synthetic recipe (default synthetic_mnv4s)")
     parser.add_argument("--heatmap", default=None, help="tokens from this stage-1 checkpoint's heatmaps, not labels")
+    parser.add_argument("--refine-head", choices=("kpt", "param"), default=None,
+                        help="the refinement head (default: the recipe's)")
     parser.add_argument("--steps", type=int, default=3000, help="optimiser steps (default 3000)")
     parser.add_argument("--batch-size", type=int, default=4, help="clips a step (default 4)")
     parser.add_argument("--lr", type=float, default=1e-3, help="AdamW learning rate (default 1e-3)")
@@ -68,7 +71,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
         raise SystemExit("--steps, --batch-size, --eval-every and --clips must be >= 1")
     torch.manual_seed(args.seed)
     init = load_recipe(args.recipe)["model"]["init_args"]
-    model = create_model(init["arch"], **(init.get("overrides") or {}))
+    overrides = dict(init.get("overrides") or {})
+    if args.refine_head is not None:
+        overrides["heads__refine"] = args.refine_head
+    model = create_model(init["arch"], **overrides)
     data_cfg, _ = synthetic_config_of_recipe(args.recipe)
     names = model.skeleton.joint_names
     chosen = [i for i, name in enumerate(names) if args.joints in name]
