@@ -47,11 +47,10 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     print(f"{args.checkpoint}: {len(test)} frames x 4 views at {module.image_size[0]}x{module.image_size[1]}")
     for j, name in enumerate(names):
         seen = err[:, j][vis[:, j]]
-        out[name] = {"median": float(seen.median()) if len(seen) else float("nan"),
-                     "mean": float(seen.mean()) if len(seen) else float("nan"),
-                     "far": float((seen > args.far).float().mean()) if len(seen) else float("nan"),
-                     "visible": float(vis[:, j].float().mean())}
-        row = out[name]
+        stats = ({"median": float(seen.median()), "mean": float(seen.mean()),
+                  "far": float((seen > args.far).float().mean())} if len(seen)
+                 else dict.fromkeys(("median", "mean", "far"), float("nan")))
+        row = out[name] = {**stats, "visible": float(vis[:, j].float().mean())}
         print(f"  {name:22s} median {row['median']:6.1f} px, mean {row['mean']:6.1f}, over {args.far:g} px in "
               f"{row['far']:.2f}   visible in {row['visible']:.2f} of the views")
     print(f"  all visible joints: mean {float(err[vis].mean()):.2f} px")

@@ -129,7 +129,7 @@ class HeatmapHead(nn.Module):
         if kind not in HEAD_KINDS:
             raise ValueError(f"heatmap head kind must be one of {HEAD_KINDS}, got {kind!r}")
         n = max(int(math.floor(math.log2(reduction / heatmap_stride) + 1e-6)), 0)
-        self.num_joints, self.num_upsample, self.kind = num_joints, n, kind
+        self.num_joints, self.num_upsample = num_joints, n
         if kind == "linear":
             self.body = nn.Identity()
             self.out = nn.Conv2d(in_channels, num_joints * 4 ** n, 1)
