@@ -103,18 +103,27 @@ def test_a_model_overfits_a_small_fixed_set():
 
 
 def test_resume_from_last_checkpoint_matches_an_uninterrupted_run(tmp_path):
+    """``--ckpt_path last`` with the recipe's own checkpoint callback and its TensorBoard logger on, as a user runs
+    it: Lightning looks for ``last.ckpt`` before the callbacks' setup, where a logger would point it at a new
+    ``version_N`` folder. The resumed run trains steps 3-5 only (the batch log says so) and ends where the
+    uninterrupted run does."""
+    import json
     import shutil
 
+    # trainer_cpu's last callback is the RunCheckpoint: every 3 steps, every checkpoint kept
     args = ("--trainer.val_check_interval", "3", "--trainer.limit_val_batches", "1", "--trainer.max_steps", "6",
-            "--trainer.callbacks+=ModelCheckpoint", "--trainer.callbacks.save_last=true",
-            "--trainer.callbacks.save_top_k=-1", "--trainer.callbacks.every_n_train_steps=3")
+            "--trainer.logger", "true", "--trainer.callbacks.every_n_train_steps=3",
+            "--trainer.callbacks.save_top_k=-1")
     fit(tmp_path / "full", *args)
     # A run killed after step 3 leaves its step-3 checkpoint as last.ckpt; resume it with `--ckpt_path last`.
-    step3 = next((tmp_path / "full").rglob("*step=3.ckpt"))
+    step3 = next((tmp_path / "full" / "checkpoints").glob("*step=3.ckpt"))
     killed = tmp_path / "killed" / "checkpoints"
     killed.mkdir(parents=True)
     shutil.copy(step3, killed / "last.ckpt")
-    fit(tmp_path / "killed", *args, "--ckpt_path", "last")
+    (tmp_path / "killed" / "lightning_logs" / "version_0").mkdir(parents=True)  # the killed run's own logs
+    fit(tmp_path / "killed", *args, "--ckpt_path", "last", "--trainer.callbacks+=epfv2_zoo.train.callbacks.BatchLog")
+    steps = [json.loads(line)["step"] for line in (tmp_path / "killed" / "batches" / "rank0.jsonl").open()]
+    assert steps == [3, 4, 5]
     full = torch.load(next((tmp_path / "full").rglob("*step=6.ckpt")), weights_only=True)
     resumed = torch.load(next((tmp_path / "killed").rglob("*step=6.ckpt")), weights_only=True)
     assert resumed["global_step"] == full["global_step"] == 6

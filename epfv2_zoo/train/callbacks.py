@@ -39,9 +39,18 @@ class RunCheckpoint(ModelCheckpoint):
     """``ModelCheckpoint`` defaulting to ``<default_root_dir>/checkpoints`` (module docstring)."""
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        self._default_dirpath(trainer)
+        super().setup(trainer, pl_module, stage)
+
+    def _find_last_checkpoints(self, trainer: L.Trainer) -> set[str]:
+        # Lightning resolves `fit(ckpt_path="last")` before any callback's setup: without this the folder searched
+        # would be the logger's new version_N/checkpoints, and a run with a logger would never find its last.ckpt.
+        self._default_dirpath(trainer)
+        return super()._find_last_checkpoints(trainer)
+
+    def _default_dirpath(self, trainer: L.Trainer) -> None:
         if self.dirpath is None:
             self.dirpath = os.path.join(trainer.default_root_dir, CHECKPOINT_FOLDER)
-        super().setup(trainer, pl_module, stage)
 
 
 class BestCheckpoint(RunCheckpoint):
