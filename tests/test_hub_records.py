@@ -37,7 +37,8 @@ def test_record_is_consistent_with_the_registry(name):
     rec = R.get_record(name)
     assert rec.architecture in list_models()
     assert rec.repo_id == f"{R.HUB_ORG}/{name}"
-    cfg = get_config(rec.architecture)
+    cfg = rec.config
+    assert cfg == get_config(rec.architecture, **rec.overrides)
     contract = rec.input
     assert (contract.views, contract.channels, contract.image_size) == (cfg.num_views, cfg.backbone.in_chans,
                                                                         tuple(cfg.image_size))
@@ -86,10 +87,18 @@ def test_dinov3_backbone_license_agrees_with_timm():
     ({"name": "epfv2-r18-synth"}, "named '<architecture>.<tag>'"),
     ({"name": "epfv2-r50.synth"}, "named '<architecture>.<tag>'"),
     ({"name": "epfv2-r18.Synth-2"}, "named '<architecture>.<tag>'"),
+    ({"overrides": {"decoder__colour": 3}}, "overrides .* do not apply to 'epfv2-r18'.*unknown config field"),
+    ({"overrides": ["image_size"]}, "'overrides' must be a mapping"),
 ])
 def test_strict_schema(changes, message):
     with pytest.raises(RepoFormatError, match=message):
         R.record_from_dict(_facts(**changes), "facts")
+
+
+def test_overrides_give_the_weights_config_and_input_contract():
+    rec = R.record_from_dict(_facts(overrides={"image_size": [128, 160], "decoder__window": 8}), "facts")
+    assert rec.config == get_config("epfv2-r18", image_size=(128, 160), decoder__window=8)
+    assert rec.input.image_size == (128, 160) and R.record_from_dict(_facts(), "facts").input.image_size == (256, 320)
 
 
 def test_missing_key_is_an_error():

@@ -16,7 +16,7 @@ from typing import Any
 
 from epfv2_zoo.hub.errors import RepoFormatError
 from epfv2_zoo.hub.records import MODEL_CARDS_DIR, WeightRecord, input_contract_of
-from epfv2_zoo.hub.repo_config import RepoConfig
+from epfv2_zoo.hub.repo_config import RepoConfig, config_changes
 from epfv2_zoo.metrics.report import BASELINE_ROWS, metric_unit
 
 TEMPLATE_PATH = MODEL_CARDS_DIR / "template.md"
@@ -123,6 +123,7 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
         "name": repo.name,
         "summary": record.summary if record else f"EgoPoseFormer v2 weights `{repo.name}` ({repo.architecture}).",
         "architecture": repo.architecture,
+        "changes": config_changes(cfg, repo.architecture),
         "family": ARCHITECTURE_NAMES[cfg.architecture],
         "architecture_citation": ARCHITECTURE_CITATIONS.get(cfg.architecture, ""),
         "needs_pose": facts["needs_pose"],

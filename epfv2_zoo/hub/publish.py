@@ -180,10 +180,11 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str,
     """
     cfg = model.cfg
     record = load_facts().get(name)
-    architecture = architecture_of(cfg)
+    architecture = architecture_of(cfg, record.overrides if record else None)
     if record is not None and record.architecture != architecture:
-        raise RepoFormatError(f"the record {name!r} is architecture {record.architecture!r}, but the model's config "
-                              f"is {architecture!r}; publish it under another name")
+        with_overrides = f" with the overrides {record.overrides}" if record.overrides else ""
+        raise RepoFormatError(f"the record {name!r} is architecture {record.architecture!r}{with_overrides}, but the "
+                              f"model's config is {architecture!r}; publish it under another name")
     teacher = teacher if teacher is not None else (record.teacher if record else None)
     data = training_data or (record.training_data if record else None)
     if not data:

@@ -36,6 +36,9 @@ the lines). A facts file is read strictly (unknown or missing keys raise
     metrics_dataset: null           # what the metrics were measured on
     metrics_command: null           # the command that measured them
     reproduce: []                   # optional: the commands that train, publish and measure these weights
+    overrides: {}                   # optional: "section__field" switches on the architecture's registered config
+                                    # that the trained weights have (a CPU input size, a token level, a head);
+                                    # epfv2 publish checks the model's config is exactly the architecture with them
 
 Statuses: ``bundled`` (the repo folder ships inside the package, ``epfv2_zoo/weights/<name>/``, and
 :func:`epfv2_zoo.load` reads it from there with the sha256 of every file checked; ``revision`` identifies the folder's
@@ -46,7 +49,7 @@ installed into this machine's Hugging Face cache, e.g. by ``epfv2 demo``; no pin
 cache, where ``epfv2 demo --train`` puts one).
 
 The input contract (views, channels, image size, normalisation) is *derived* from the architecture's registered
-config and backbone record, not copied into the facts file; a card's ``base_model`` comes from the trained weights'
+config with the record's ``overrides`` and from the backbone record, not copied into the facts file; a card's ``base_model`` comes from the trained weights'
 ``config.json`` (only when the backbone really started from timm's pretrained weights).
 
 Extra records: ``EPFV2_ZOO_RECORDS`` holds facts files or folders of them (``os.pathsep``-separated); their
@@ -138,6 +141,7 @@ class WeightRecord:
     metrics_dataset: str | None = None
     metrics_command: str | None = None
     reproduce: tuple[str, ...] = ()
+    overrides: dict[str, Any] = field(default_factory=dict)
     source: str = ""  # the facts file it was read from (not a facts key)
 
     def __post_init__(self) -> None:
@@ -174,16 +178,17 @@ class WeightRecord:
         return f"hf-hub:{self.repo_id}@{self.revision or 'main'}"
 
     @property
+    def config(self) -> Any:
+        """The :class:`~epfv2_zoo.models.config.EPFv2Config` of these weights: the architecture's registered config
+        with the record's ``overrides``."""
+        from epfv2_zoo.models.registry import get_config
+
+        return get_config(self.architecture, **self.overrides)
+
+    @property
     def input(self) -> InputContract:
-        """The input contract, derived from the architecture's config and backbone record."""
-        return input_contract(self.architecture, self.rig)
-
-
-def input_contract(architecture: str, rig: str) -> InputContract:
-    """The :class:`InputContract` of a registered architecture trained with the rig named ``rig``."""
-    from epfv2_zoo.models.registry import get_config
-
-    return input_contract_of(get_config(architecture), rig)
+        """The input contract, derived from :attr:`config` and the backbone record."""
+        return input_contract_of(self.config, self.rig)
 
 
 def input_contract_of(cfg: Any, rig: str) -> InputContract:
@@ -197,7 +202,7 @@ def input_contract_of(cfg: Any, rig: str) -> InputContract:
 
 
 _FACT_KEYS = tuple(f.name for f in fields(WeightRecord) if f.name != "source")
-_OPTIONAL = ("metrics", "metrics_dataset", "metrics_command", "reproduce")
+_OPTIONAL = ("metrics", "metrics_dataset", "metrics_command", "reproduce", "overrides")
 
 
 def record_from_dict(data: Any, source: str) -> WeightRecord:
@@ -210,7 +215,7 @@ def record_from_dict(data: Any, source: str) -> WeightRecord:
         raise RepoFormatError(f"{source}: unknown keys {unknown}, missing keys {missing}; schema in "
                               "epfv2_zoo/hub/records.py")
     d = dict(data)
-    for key in ("files", "metrics"):
+    for key in ("files", "metrics", "overrides"):
         if not isinstance(d.get(key, {}), dict):
             raise RepoFormatError(f"{source}: {key!r} must be a mapping")
     if not isinstance(d["datasets"], list):
@@ -220,12 +225,20 @@ def record_from_dict(data: Any, source: str) -> WeightRecord:
     if not isinstance(reproduce, list) or not all(isinstance(c, str) and c.strip() for c in reproduce):
         raise RepoFormatError(f"{source}: 'reproduce' must be a list of commands")
     d["reproduce"] = tuple(reproduce)
+    d["overrides"] = dict(d.get("overrides") or {})
     d["metrics"] = {str(k): _number(v, f"{source}: metrics[{k!r}]") for k, v in (d.get("metrics") or {}).items()}
     for key in ("name", "architecture", "repo_id", "rig", "training_data", "license", "summary", "intended_use",
                 "limitations"):
         if not isinstance(d[key], str) or not d[key].strip():
             raise RepoFormatError(f"{source}: {key!r} must be a non-empty string")
-    return WeightRecord(**d, source=source)
+    record = WeightRecord(**d, source=source)
+    if record.overrides:
+        try:
+            record.config
+        except (TypeError, ValueError) as e:
+            raise RepoFormatError(f"{source}: overrides {record.overrides} do not apply to {record.architecture!r}: "
+                                  f"{e}") from None
+    return record
 
 
 def _number(value: Any, where: str) -> float:

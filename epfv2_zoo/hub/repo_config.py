@@ -14,7 +14,8 @@ Hub) holds exactly::
     {
       "format": "epfv2_zoo/1",
       "name": "epfv2-r18",                    # the weight name (a record name, or a user's own)
-      "architecture": "epfv2-r18",            # the registered architecture the config equals, or "custom"
+      "architecture": "epfv2-r18",            # the registered architecture the config equals (with the weight
+                                              # record's overrides, epfv2_zoo.hub.records), or "custom"
       "model": {...},                         # EPFv2Config.to_dict()
       "metrics": {"values": {"mpjpe": 4.1},   # measured metrics (ids: epfv2_zoo.metrics.report); {} = none yet
                   "units": "cm",              # length unit of the values
@@ -182,15 +183,36 @@ def _strip_training_fields(d: dict[str, Any]) -> dict[str, Any]:
     return d
 
 
-def architecture_of(cfg: EPFv2Config) -> str:
-    """The registered name whose config equals ``cfg`` (up to training-only fields, the input size and ``name``),
-    else ``custom``."""
+def architecture_of(cfg: EPFv2Config, overrides: dict[str, Any] | None = None) -> str:
+    """The registered name whose config, with ``overrides`` (a weight record's), equals ``cfg`` (up to training-only
+    fields, the input size and ``name``), else ``custom``."""
     from epfv2_zoo.models.registry import get_config, list_models
 
     if cfg.name in list_models():
-        if _strip_training_fields(get_config(cfg.name).to_dict()) == _strip_training_fields(cfg.to_dict()):
+        registered = get_config(cfg.name, **(overrides or {}))
+        if _strip_training_fields(registered.to_dict()) == _strip_training_fields(cfg.to_dict()):
             return cfg.name
     return CUSTOM
+
+
+def config_changes(cfg: EPFv2Config, architecture: str) -> dict[str, Any]:
+    """``{"section__field": value}`` where ``cfg`` differs from the registered ``architecture`` (the input size
+    included; training-only fields and ``name`` left out): the overrides that turn one into the other. Empty for
+    ``custom``."""
+    from epfv2_zoo.models.registry import get_config, list_models
+
+    if architecture not in list_models():
+        return {}
+
+    def leaves(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key, value in d.items():
+            out.update(leaves(value, f"{prefix}{key}__") if isinstance(value, dict) else {f"{prefix}{key}": value})
+        return out
+
+    ignored = {"name"} | {f"{section}__{key}" for section, key in TRAINING_ONLY_FIELDS}
+    registered, mine = leaves(get_config(architecture).to_dict()), leaves(cfg.to_dict())
+    return {k: v for k, v in mine.items() if k not in ignored and registered.get(k) != v}
 
 
 def inference_config(cfg: EPFv2Config) -> EPFv2Config:

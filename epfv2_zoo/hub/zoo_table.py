@@ -12,14 +12,13 @@ from __future__ import annotations
 from epfv2_zoo.hub.records import PLANNED_STATUS, WeightRecord, get_record, list_planned, load_records
 
 
-def _parameters(architecture: str) -> str:
+def _parameters(record: WeightRecord) -> str:
     import torch
 
     from epfv2_zoo.models.build import build_model
-    from epfv2_zoo.models.registry import get_config
 
     with torch.device("meta"):
-        n = sum(p.numel() for p in build_model(get_config(architecture)).parameters())
+        n = sum(p.numel() for p in build_model(record.config).parameters())
     return f"{n / 1e6:.2f} M"
 
 
@@ -43,30 +42,26 @@ def _metric(record: WeightRecord, key: str) -> str:
 
 def zoo_table() -> str:
     """The markdown table and the planned section (module docstring), records sorted loadable first, then by name."""
-    from epfv2_zoo.models.registry import get_config
-
     records = sorted(load_records().values(), key=lambda r: (r.status not in ("bundled", "published"), r.name))
     lines = ["| weights | architecture | backbone | input (views x H x W) | parameters | trained on | status | "
              "test MPJPE (cm) | test MPJVE (cm/frame) | card |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in records:
-        cfg = get_config(r.architecture)
+        cfg = r.config
         h, w = cfg.image_size
         lines.append(f"| `{r.name}` | `{r.architecture}` | `{cfg.backbone.name}` | {cfg.num_views} x {h} x {w} | "
-                     f"{_parameters(r.architecture)} | {_trained_on(r)} | {r.status} | {_metric(r, 'mpjpe')} | "
+                     f"{_parameters(r)} | {_trained_on(r)} | {r.status} | {_metric(r, 'mpjpe')} | "
                      f"{_metric(r, 'mpjve')} | {_card(r)} |")
     return "\n".join(lines) + "\n\n" + planned_section()
 
 
 def planned_section() -> str:
     """The planned weights, one line each: name, architecture, backbone, input; the section says no weights exist."""
-    from epfv2_zoo.models.registry import get_config
-
     lines = [f"**Planned** ({PLANNED_STATUS}: the recipe and card text exist, the weights do not; "
              "`epfv2_zoo.load(NAME)` says so):", ""]
     for name in list_planned():
         r = get_record(name)
-        cfg = get_config(r.architecture)
+        cfg = r.config
         h, w = cfg.image_size
         lines.append(f"- `{name}`: `{r.architecture}` (`{cfg.backbone.name}`, {cfg.num_views} x {h} x {w})")
     return "\n".join(lines)
