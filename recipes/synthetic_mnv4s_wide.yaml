@@ -8,6 +8,8 @@
 # blank images 2.19x, wrists 1.79x, held-out kinds 1.30x (goal 1.5x).
 base:
   - synthetic_mnv4s
+trainer:
+  max_steps: 9000                  # 6000 (synthetic_mnv4s): 0.457 of the mean pose, the goal 0.45 missed
 data:
   init_args:
     config:

@@ -59,12 +59,15 @@ ADDED = {name: (name.removesuffix("_wide"), {"data.init_args.config.motion_kinds
                                               "data.init_args.config.held_out_sequences": 8})
          for name in ("synthetic_heatmap_wide", "synthetic_small_wide", "synthetic_mnv4s_wide")}
 ADDED["synthetic_small_wide"][1]["model.init_args.encoder_from"] = "runs/synthetic_heatmap_wide/checkpoints/last.ckpt"
+ADDED["synthetic_mnv4s_wide"][1]["trainer.max_steps"] = 9000
 #: The Table 1 baselines: an EPFv2 recipe with another architecture, nothing else.
 ADDED.update({name: (base, {"model.init_args.arch": arch}) for name, base, arch in (
     ("egobody3m_epfv1_r18", "egobody3m_r18", "epfv1-r18"),
     ("egobody3m_lstm_r18", "egobody3m_r18", "egobody3m-lstm-r18"),
     ("synthetic_epfv1_small", "synthetic_small", "epfv1-small"),
-    ("synthetic_lstm_small", "synthetic_small", "egobody3m-lstm-small"))})
+    ("synthetic_lstm_small", "synthetic_small", "egobody3m-lstm-small"),
+    ("synthetic_epfv1_mnv4s_wide", "synthetic_mnv4s_wide", "epfv1-mnv4s"),
+    ("synthetic_lstm_mnv4s_wide", "synthetic_mnv4s_wide", "egobody3m-lstm-mnv4s"))})
 
 
 def _flat(d, prefix=""):

@@ -49,7 +49,7 @@ LARGE = {name: ("smoke_data", {**SIZE, "backbone__pretrained": False}, ["--train
          for name in ("egobody3m_dinov3_b_teacher", "egobody3m_dinov3_l_teacher")}
 OWN_TESTS = {"synthetic_heatmap", "heatmap_pretrain_r18", "synthetic_pseudo_label", "synthetic_als_offline_r18",
              "synthetic_heatmap_wide", "synthetic_small_wide", "synthetic_heatmap_mnv4s", "synthetic_mnv4s",
-             "synthetic_mnv4s_wide"}
+             "synthetic_mnv4s_wide", "synthetic_epfv1_mnv4s_wide", "synthetic_lstm_mnv4s_wide"}
 
 
 def test_every_recipe_is_covered():
@@ -141,6 +141,15 @@ def test_mnv4s_recipes_run_both_stages_with_limb_layers(tmp_path):
     data = yaml.safe_load(wide.run_config)["data"]["init_args"]["config"]
     assert wide.recipe == "synthetic_mnv4s_wide" and wide.model_config.heads.refine == "kpt"
     assert data["motion_kinds"] == "wide" and data["held_out_kinds"] == ["crawl", "jump"]
+    # its Table 1 baselines: the same stage 2 with another architecture, on the same encoder, input and data
+    for recipe, architecture in (("synthetic_epfv1_mnv4s_wide", "epfv1"), ("synthetic_lstm_mnv4s_wide", "egobody3m_lstm")):
+        root = tmp_path / recipe
+        assert main(["fit", "--config", str(RECIPES_DIR / f"{recipe}.yaml"), "--model.init_args.encoder_from", encoder,
+                     "--trainer.default_root_dir", str(root), *TINY_RUN]) == 0
+        baseline = read_checkpoint(root / "checkpoints" / "last.ckpt")
+        assert baseline.recipe == recipe and baseline.model_config.architecture == architecture
+        assert baseline.model_config.image_size == (128, 160)
+        assert yaml.safe_load(baseline.run_config)["data"]["init_args"]["config"] == data
 
 
 @pytest.mark.parametrize("recipe, architecture", [("synthetic_epfv1_small", "epfv1"),

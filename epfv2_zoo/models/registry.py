@@ -253,8 +253,9 @@ def _small() -> EPFv2Config:
 
 
 # ------------------------------------------------------------------------------------ the Table 1 baselines
-# Built from the same parts and trained by the same system (epfv2_zoo.models.baselines). The `-r18` presets take
-# EPFv2-r18's backbone and input (the supplementary compares pose heads "assuming a shared backbone"); the `-small`
+# Built from the same parts and trained by the same system (epfv2_zoo.models.baselines). The `-r18` and `-mnv4s`
+# presets take EPFv2-r18's and EPFv2-mnv4s's backbone and input (the supplementary compares pose heads "assuming a
+# shared backbone"), so the `-mnv4s` ones load the synthetic_heatmap_mnv4s encoder like synthetic_mnv4s; the `-small`
 # presets take epfv2-small's (test_resnet at 64x96, C = 32), so they load the synthetic_heatmap encoder and train on
 # 2 CPU cores like synthetic_small.
 
@@ -283,6 +284,12 @@ def _epfv1_r18() -> EPFv2Config:
     return _epfv1("epfv1-r18", _r18(), dim=128, ffn_dim=512, proposal_hidden_dim=1024)
 
 
+@register_model("epfv1-mnv4s")
+def _epfv1_mnv4s() -> EPFv2Config:
+    """EgoPoseFormer v1 on EPFv2-mnv4s's backbone and input: C = 128, FFN 512, proposal MLP of width 1024."""
+    return _epfv1("epfv1-mnv4s", _mnv4s(), dim=128, ffn_dim=512, proposal_hidden_dim=1024)
+
+
 @register_model("epfv1-small")
 def _epfv1_small() -> EPFv2Config:
     """EgoPoseFormer v1 at epfv2-small's size: test_resnet, 4 views of 64x96, C = 32, FFN 64, proposal MLP 256."""
@@ -293,6 +300,12 @@ def _epfv1_small() -> EPFv2Config:
 def _egobody3m_lstm_r18() -> EPFv2Config:
     """EgoBody3M's LSTM model on EPFv2-r18's backbone and input: per-view latents of 256, LSTM 2 x 512."""
     return _egobody3m_lstm("egobody3m-lstm-r18", _r18(), latent_dim=256, hidden_dim=512)
+
+
+@register_model("egobody3m-lstm-mnv4s")
+def _egobody3m_lstm_mnv4s() -> EPFv2Config:
+    """EgoBody3M's LSTM model on EPFv2-mnv4s's backbone and input: per-view latents of 256, LSTM 2 x 512."""
+    return _egobody3m_lstm("egobody3m-lstm-mnv4s", _mnv4s(), latent_dim=256, hidden_dim=512)
 
 
 @register_model("egobody3m-lstm-small")
