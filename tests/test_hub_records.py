@@ -4,6 +4,7 @@ of planned weights, licenses."""
 from __future__ import annotations
 
 import pytest
+import yaml
 
 from epfv2_zoo.hub import records as R
 from epfv2_zoo.hub.errors import RepoFormatError, UnknownModelError
@@ -115,7 +116,6 @@ def test_published_record_needs_every_hash():
 
 
 def test_records_env_adds_and_overrides(tmp_path, monkeypatch):
-    import yaml
 
     extra = _facts(name="epfv2-r18.mine", repo_id="me/my-weights", status="local-only")
     (tmp_path / "epfv2-r18.mine.yaml").write_text(yaml.safe_dump(extra))
@@ -143,4 +143,22 @@ def test_a_facts_file_in_the_wrong_folder_is_refused(tmp_path, monkeypatch):
     monkeypatch.setattr(R, "MODEL_CARDS_DIR", cards)
     monkeypatch.setattr(R, "PLANNED_DIR", cards / "planned")
     with pytest.raises(RepoFormatError, match="status 'not yet trained' belongs in .*planned"):
+        R.load_records()
+
+
+def test_a_weight_both_recorded_and_planned_is_refused(tmp_path, monkeypatch):
+    """A stale planned file beside the record that replaced it (a wheel built over an old build/ folder) would shadow
+    the trained weights with "not yet trained"; it is an error naming both files."""
+    import shutil
+
+    cards = tmp_path / "model_cards"
+    shutil.copytree(R.MODEL_CARDS_DIR, cards)
+    record = R.read_facts_file(cards / "epfv2-small.synth.yaml")
+    stale = {k: getattr(record, k) for k in R._FACT_KEYS}
+    stale.update(status="not yet trained", revision=None, files={f: None for f in R.REPO_FILES}, metrics={},
+                 metrics_dataset=None, metrics_command=None, datasets=[], reproduce=[])
+    (cards / "planned" / "epfv2-small.synth.yaml").write_text(yaml.safe_dump(stale))
+    monkeypatch.setattr(R, "MODEL_CARDS_DIR", cards)
+    monkeypatch.setattr(R, "PLANNED_DIR", cards / "planned")
+    with pytest.raises(RepoFormatError, match="'epfv2-small.synth' is both a record and planned"):
         R.load_records()

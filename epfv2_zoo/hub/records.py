@@ -281,6 +281,9 @@ def _all_facts() -> tuple[dict[str, WeightRecord], dict[str, WeightRecord]]:
             if (rec.status == PLANNED_STATUS) != planned:
                 raise RepoFormatError(f"{path}: status {rec.status!r} belongs in "
                                       f"{PLANNED_DIR if rec.status == PLANNED_STATUS else MODEL_CARDS_DIR}")
+            if rec.name in found:  # e.g. a wheel built over a stale build/ folder still holding the planned file
+                raise RepoFormatError(f"{path}: {rec.name!r} is both a record and planned ({found[rec.name].source}); "
+                                      "a weight is one or the other: delete the stale file (or reinstall epfv2_zoo)")
             found[rec.name] = rec
     for loc in (Path(p) for p in os.environ.get(RECORDS_ENV, "").split(os.pathsep) if p):
         for path in _facts_files(loc):
