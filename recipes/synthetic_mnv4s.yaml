@@ -10,7 +10,8 @@
 #   epfv2 evaluate --model runs/synthetic_mnv4s/checkpoints/last.ckpt
 # Measured (docs/results/weights.md, fifth round): 6000 steps in 17 min on one core beside another job; 7.66 cm on the
 # test split streamed (0.39 of the mean pose), 1.72x with blank images, wrists 1.71x; 2.04x its in-kind MPJPE on
-# held-out motion kinds (goal 1.5x), so no weights ship under epfv2-mnv4s yet.
+# held-out motion kinds (goal 1.5x). The shipped epfv2-mnv4s.synth is this stage 2 on the wide motion repertoire
+# (synthetic_mnv4s_wide).
 base:                              # merged first (epfv2_zoo/recipes/__init__.py)
   - base/trainer_cpu
   - base/epfv2_supervised

@@ -4,8 +4,9 @@
 #   epfv2 fit --config synthetic_heatmap_mnv4s
 #   epfv2 fit --config synthetic_mnv4s_wide
 #   epfv2 evaluate --model runs/synthetic_mnv4s_wide/checkpoints/last.ckpt --split held_out
-# Measured (docs/results/weights.md, fifth round): 8.35 cm on its test split (0.457 of the mean pose, goal 0.45),
-# blank images 2.19x, wrists 1.79x, held-out kinds 1.30x (goal 1.5x).
+# The recipe of the bundled epfv2-mnv4s.synth (its card: epfv2_zoo/weights/epfv2-mnv4s.synth/README.md). Measured
+# (docs/results/weights.md, sixth round): 9000 steps in 37 min on one core; 7.67 cm on its test split (0.42 of the
+# mean pose), blank images 2.29x, wrists 1.92x, held-out kinds 1.47x (goal 1.5x).
 base:
   - synthetic_mnv4s
 trainer:

@@ -27,8 +27,10 @@ from epfv2_zoo.hub.local_repo import file_sha256, folder_commit
 from epfv2_zoo.hub.repo_config import RepoConfig
 
 NAME = "epfv2-small.synth"
-#: Every weight that ships inside the package: the zoo's default and the two Table 1 baselines at its size.
-BUNDLED = (NAME, "epfv1-small.synth", "egobody3m-lstm-small.synth")
+#: The paper's deployment model at a CPU size (4 x 128 x 160), trained in the world that needs the images.
+MNV4S = "epfv2-mnv4s.synth"
+#: Every weight that ships inside the package: the small model, the two Table 1 baselines at its size, and MNV4S.
+BUNDLED = (NAME, "epfv1-small.synth", "egobody3m-lstm-small.synth", MNV4S)
 TOLERANCE = 0.05
 
 
@@ -58,7 +60,7 @@ def test_bundled_folder_matches_its_record_and_is_small(name):
     assert record.status == "bundled" and folder == WEIGHTS_DIR / name
     assert folder_commit(folder) == record.revision
     assert {f: file_sha256(folder / f) for f in record.files} == record.files
-    assert sum(p.stat().st_size for p in folder.iterdir()) < 3 * 2**20  # a few MB at most
+    assert sum(p.stat().st_size for p in folder.iterdir()) < 6 * 2**20  # a few MB at most (float32)
     repo = RepoConfig.load(folder / "config.json")
     assert repo.architecture == record.architecture
     assert repo.metrics.values == record.metrics and repo.metrics.command == record.metrics_command
@@ -132,6 +134,42 @@ def test_the_card_numbers_are_measured_again_from_the_bundled_weights(empty_cach
     assert measured.values["mpjpe"] < measured.baselines["blank images"]["mpjpe"]
     if name == NAME:  # the zoo's default, clearly
         assert measured.values["mpjpe"] < 0.6 * measured.baselines["mean training pose"]["mpjpe"]
+
+
+def test_the_mnv4s_weights_meet_the_image_reliance_goals_their_card_states(empty_cache):
+    """The goals epfv2-mnv4s.synth was shipped on, re-measured from the bundled weights: MPJPE at most 0.45 of the
+    mean pose, blank images at least 1.3x (wrists 1.5x), and on the held-out motion kinds (crawling and jumping, never
+    in training) at most 1.5x its test-split MPJPE, the number its card's limitations state."""
+    model = load(MNV4S)
+    card = (WEIGHTS_DIR / MNV4S / "README.md").read_text()
+    repo = model.hub_info.config
+    test_cfg, batch_size = synthetic_config_of_recipe(repo.training.recipe)
+    test = repo.metrics
+    blank, mean = test.baselines["blank images"], test.baselines["mean training pose"]
+    assert test.values["mpjpe"] <= 0.45 * mean["mpjpe"]
+    assert blank["mpjpe"] >= 1.3 * test.values["mpjpe"] and blank["mpjpe_wrists"] >= 1.5 * test.values["mpjpe_wrists"]
+    held_out = evaluate_synthetic(model, test_cfg, split="held_out", recipe=repo.training.recipe,
+                                  batch_size=batch_size, progress=False)
+    assert "motion kinds crawl, jump only" in held_out.dataset
+    ratio = held_out.values["mpjpe"] / test.values["mpjpe"]
+    assert ratio <= 1.5
+    stated = f"its MPJPE is {held_out.values['mpjpe']:.2f} cm, {ratio:.2f}x its test split's"
+    assert stated in " ".join(get_record(MNV4S).limitations.split()) and "held_out" in card
+
+
+def test_a_weight_with_overrides_is_its_architecture_with_them(empty_cache):
+    """epfv2-mnv4s.synth is the registered (paper-size) epfv2-mnv4s with its record's overrides: the card lists them,
+    ``create_model`` with them builds a network its weights load into, strictly."""
+    from epfv2_zoo import create_model
+    from epfv2_zoo.hub.repo_config import config_changes
+
+    record, model = get_record(MNV4S), load(MNV4S)
+    assert config_changes(model.cfg, "epfv2-mnv4s") == record.overrides
+    assert record.input.image_size == (128, 160) == tuple(model.cfg.image_size)
+    rebuilt = create_model("epfv2-mnv4s", **record.overrides)
+    rebuilt.load_state_dict(model.state_dict(), strict=True)
+    card = (WEIGHTS_DIR / MNV4S / "README.md").read_text()
+    assert all(f"`{key}=" in card for key in record.overrides)
 
 
 def test_evaluate_command_writes_the_publishable_metrics_file(empty_cache, tmp_path, capsys):

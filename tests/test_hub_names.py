@@ -30,7 +30,7 @@ def _offline_empty_cache(tmp_path, monkeypatch):
 
 
 def test_weights_are_named_arch_dot_tag():
-    assert WEIGHTS == ["egobody3m-lstm-small.synth", "epfv1-small.synth", "epfv2-small.synth"]
+    assert WEIGHTS == ["egobody3m-lstm-small.synth", "epfv1-small.synth", "epfv2-mnv4s.synth", "epfv2-small.synth"]
     for name in WEIGHTS + list_planned():
         arch, _, tag = name.rpartition(".")
         assert arch in epfv2_zoo.list_models() and tag and get_record(name).architecture == arch

@@ -13,8 +13,8 @@ from epfv2_zoo.models.registry import get_config, list_models
 
 #: Planned weights (not trained anywhere: no record), and the weights that ship inside the package (records).
 UNTRAINED_NAMES = ["egobody3m-lstm-r18.synth", "epfv1-r18.synth", "epfv2-dinov3-b.synth", "epfv2-mnv4s.als",
-                   "epfv2-mnv4s.synth", "epfv2-r18-sf.ego4view", "epfv2-r18.als", "epfv2-r18.synth", "epfv2-r50.synth"]
-BUNDLED_NAMES = ["egobody3m-lstm-small.synth", "epfv1-small.synth", "epfv2-small.synth"]
+                   "epfv2-r18-sf.ego4view", "epfv2-r18.als", "epfv2-r18.synth", "epfv2-r50.synth"]
+BUNDLED_NAMES = ["egobody3m-lstm-small.synth", "epfv1-small.synth", "epfv2-mnv4s.synth", "epfv2-small.synth"]
 DINOV3_DERIVED = {"epfv2-dinov3-b.synth", "epfv2-r18.als", "epfv2-mnv4s.als"}
 
 
@@ -116,7 +116,6 @@ def test_published_record_needs_every_hash():
 
 
 def test_records_env_adds_and_overrides(tmp_path, monkeypatch):
-
     extra = _facts(name="epfv2-r18.mine", repo_id="me/my-weights", status="local-only")
     (tmp_path / "epfv2-r18.mine.yaml").write_text(yaml.safe_dump(extra))
     override = _facts(summary="overridden")

@@ -47,9 +47,22 @@ def test_the_deprecated_override_sets_the_one_size():
         get_config("epfv2-tiny", image_size=(32, 48), backbone__image_size=(64, 80))
 
 
-@pytest.mark.parametrize("folder", sorted(p.name for p in WEIGHTS.iterdir() if (p / "config.json").is_file()))
+def _model_json(folder: str) -> dict:
+    return json.loads((WEIGHTS / folder / "config.json").read_text())["model"]
+
+
+#: The bundled folders written before the size was stated once (their backbone section repeats it).
+OLDER = sorted(p.name for p in WEIGHTS.iterdir() if (p / "config.json").is_file()
+               and "image_size" in _model_json(p.name)["backbone"])
+
+
+def test_the_older_bundled_folders_are_still_there():
+    assert {"epfv2-small.synth", "epfv1-small.synth", "egobody3m-lstm-small.synth"} <= set(OLDER)
+
+
+@pytest.mark.parametrize("folder", OLDER)
 def test_published_config_json_with_the_older_key_loads(folder):
-    data = json.loads((WEIGHTS / folder / "config.json").read_text())["model"]
+    data = _model_json(folder)
     assert data["backbone"]["image_size"] == data["image_size"]  # written before the size was stated once
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a published file loads quietly
