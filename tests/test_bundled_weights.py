@@ -157,6 +157,14 @@ def test_the_mnv4s_weights_meet_the_image_reliance_goals_their_card_states(empty
     assert stated in " ".join(get_record(MNV4S).limitations.split()) and "held_out" in card
 
 
+def test_demo_and_track_run_the_weights_that_meet_the_goals():
+    from epfv2_zoo.cli import build_parser
+    from epfv2_zoo.commands.flags import DEFAULT_WEIGHTS
+
+    assert DEFAULT_WEIGHTS == MNV4S  # measured against the goals above
+    assert build_parser("track").parse_args(["track", "rec", "--rig", "rig.json"]).model == MNV4S
+
+
 def test_a_weight_with_overrides_is_its_architecture_with_them(empty_cache):
     """epfv2-mnv4s.synth is the registered (paper-size) epfv2-mnv4s with its record's overrides: the card lists them,
     ``create_model`` with them builds a network its weights load into, strictly."""

@@ -90,8 +90,7 @@ def test_an_installed_copy_works_from_outside_the_checkout(wheel, tmp_path):
                          "--trainer.default_root_dir", "fit", "--data.init_args.config.train_sequences", "1",
                          "--data.init_args.config.sequence_length", "8"]),
             "demo": main(["demo", "--sequences", "1", "--gif-frames", "2", "--out", "demo"]),
-            "synth": main(["synth", "--out", "rec", "--format", "frames", "--frames", "5", "--image-size", "64", "96",
-                           "--split", "test", "--quiet"]),
+            "synth": main(["synth", "--out", "rec", "--format", "frames", "--frames", "5", "--split", "test", "--quiet"]),
         }}
         import pathlib
         seq = next(p for p in pathlib.Path("rec").iterdir() if p.is_dir())

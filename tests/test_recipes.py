@@ -142,7 +142,8 @@ def test_mnv4s_recipes_run_both_stages_with_limb_layers(tmp_path):
     assert wide.recipe == "synthetic_mnv4s_wide" and wide.model_config.heads.refine == "kpt"
     assert data["motion_kinds"] == "wide" and data["held_out_kinds"] == ["crawl", "jump"]
     # its Table 1 baselines: the same stage 2 with another architecture, on the same encoder, input and data
-    for recipe, architecture in (("synthetic_epfv1_mnv4s_wide", "epfv1"), ("synthetic_lstm_mnv4s_wide", "egobody3m_lstm")):
+    baselines = (("synthetic_epfv1_mnv4s_wide", "epfv1"), ("synthetic_lstm_mnv4s_wide", "egobody3m_lstm"))
+    for recipe, architecture in baselines:
         root = tmp_path / recipe
         assert main(["fit", "--config", str(RECIPES_DIR / f"{recipe}.yaml"), "--model.init_args.encoder_from", encoder,
                      "--trainer.default_root_dir", str(root), *TINY_RUN]) == 0

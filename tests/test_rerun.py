@@ -84,8 +84,8 @@ def test_track_viz_and_synth_write_recordings(run, tmp_path, capsys):
     assert main(["synth", "--out", str(tmp_path / "rec"), "--format", "frames", "--frames", str(FRAMES),
                  "--image-size", "64", "96", "--split", "test", "--quiet"]) == 0
     seq_dir = next(p for p in (tmp_path / "rec").iterdir() if p.is_dir())
-    assert main(["track", str(seq_dir), "--rig", str(tmp_path / "rec" / "rig.json"), "--poses",
-                 str(seq_dir / "poses.json"), "--rerun", str(tmp_path / "track.rrd"), "--quiet"]) == 0
+    assert main(["track", str(seq_dir), "--model", "epfv2-small.synth", "--rig", str(tmp_path / "rec" / "rig.json"),
+                 "--poses", str(seq_dir / "poses.json"), "--rerun", str(tmp_path / "track.rrd"), "--quiet"]) == 0
     tracked = read_rrd(tmp_path / "track.rrd")
     assert sorted(tracked["/world/prediction"]["frame"]) == list(range(FRAMES))
     assert len(tracked["/cameras/cam0/image"]["frame"]) == FRAMES and "/world/prediction/uncertainty" in tracked

@@ -21,12 +21,14 @@ from epfv2_zoo.hub import load
 from epfv2_zoo.tracking import TrackOutput, open_recording, read_poses, track, write_pose_csv
 from epfv2_zoo.tracking.run import model_rig, read_frame
 
-FRAMES = 12  # longer than the bundled model's 8-frame window: the KV cache slides
+FRAMES = 12  # longer than the small model's 8-frame window: the KV cache slides
+#: The weights these tests track with (the small bundled model: fast; `epfv2 track`'s default is tested in test_cli).
+SMALL = "epfv2-small.synth"
 
 
 @pytest.fixture(scope="module")
 def model():
-    return load("epfv2-small-synth")
+    return load(SMALL)
 
 
 def _synth(out: Path, layout: str) -> Path:
@@ -51,7 +53,7 @@ def _batch_forward(model, recording) -> torch.Tensor:
 
 def test_tracked_joints_equal_the_batch_forward(model, recording, tmp_path, capsys):
     out, js = tmp_path / "p.npz", tmp_path / "p.json"
-    assert main(["track", str(recording), "--rig", str(recording.parent / "rig.json"), "--poses",
+    assert main(["track", "--model", SMALL, str(recording), "--rig", str(recording.parent / "rig.json"), "--poses",
                  str(recording / "poses.json"), "--out", str(out), "--json", str(js), "--viz", str(tmp_path / "viz"),
                  "--viz-frames", "3", "--quiet", "--device", "cpu"]) == 0
     assert f"wrote {out}" in capsys.readouterr().out
@@ -143,7 +145,8 @@ def test_bad_input_is_refused_before_any_work_naming_the_file(recording, tmp_pat
     seq, rig, poses = _copy(recording, tmp_path)
 
     def refused(*extra, rig_file=rig, poses_file=poses) -> str:
-        code = main(["track", str(seq), "--rig", str(rig_file), "--poses", str(poses_file), "--quiet", *extra])
+        code = main(["track", "--model", SMALL, str(seq), "--rig", str(rig_file), "--poses", str(poses_file), "--quiet",
+                     *extra])
         err = capsys.readouterr().err
         assert code == 2 and err.count("\n") == 1 and not (seq / "predictions.npz").exists(), err
         return err
@@ -183,18 +186,19 @@ def test_tracking_through_an_exported_file_equals_the_torch_tracker(model, recor
     decoder = export_onnx(model, tmp_path / "decoder.onnx", "decoder").path
     for extra in (["--onnx", str(stream)], ["--onnx", str(decoder), "--encoder", str(encoder)]):
         out = tmp_path / "p.npz"
-        assert main(["track", str(recording), "--rig", rig, "--poses", poses, "--out", str(out), "--quiet",
-                     *extra]) == 0
+        assert main(["track", "--model", SMALL, str(recording), "--rig", rig, "--poses", poses, "--out", str(out),
+                     "--quiet", *extra]) == 0
         result = TrackOutput.load(out)
         np.testing.assert_allclose(result.joints_headset, reference, atol=1e-4)
         assert result.cholesky.shape == (FRAMES, 26, 3, 3) and result.joint_rotations is None  # not a graph output
     capsys.readouterr()
     other = export_onnx(create_model("epfv2-small").eval(), tmp_path / "other.onnx", "stream",
                         rig=model.default_rig).path
-    assert main(["track", str(recording), "--rig", rig, "--poses", poses, "--onnx", str(other), "--quiet"]) == 2
-    assert "exported from other weights" in capsys.readouterr().err
-    assert main(["track", str(recording), "--rig", rig, "--poses", poses, "--onnx", str(tmp_path / "no.onnx"),
+    assert main(["track", "--model", SMALL, str(recording), "--rig", rig, "--poses", poses, "--onnx", str(other),
                  "--quiet"]) == 2
+    assert "exported from other weights" in capsys.readouterr().err
+    assert main(["track", "--model", SMALL, str(recording), "--rig", rig, "--poses", poses, "--onnx",
+                 str(tmp_path / "no.onnx"), "--quiet"]) == 2
     assert "no ONNX file at" in capsys.readouterr().err
     with pytest.raises(ValueError, match="compile= is for the torch tracker"):
         track(model, open_recording(recording, rig, poses), progress=False, compile="eager", onnx=stream)

@@ -1,12 +1,14 @@
 """``epfv2 demo``: the main job, end to end on the built-in synthetic rig, in well under a minute on 2 CPU cores.
 
-1. Load the bundled weights (``epfv2-small.synth``, shipped inside the package) through :func:`epfv2_zoo.load`:
-   offline, sha256-checked, the same code path as a Hub download. No training.
+1. Load the bundled weights (``epfv2-mnv4s.synth``, EPFv2 MobileNetV4-S at 4 x 128 x 160, shipped inside the
+   package) through :func:`epfv2_zoo.load`: offline, sha256-checked, the same code path as a Hub download. No
+   training.
 2. Stream held-out sequences of that model's synthetic test split frame by frame through ``model.stream()`` (the
    KV-cache tracker; ``--sequences``, default 4).
-3. Print MPJPE / MPJVE / PA-MPJPE / per part (cm, headset frame) beside the two floors the numbers must be read
-   against: the same model fed blank images (what it gets from the headset trajectory alone) and the mean
-   training pose (no input at all); then the per-frame latency.
+3. Print MPJPE / MPJVE / PA-MPJPE / per part (cm, headset frame) beside what the numbers must be read against:
+   the same model fed blank images (what it gets from the headset trajectory alone) and another sequence's images
+   (with its own headset poses: whether it follows what its cameras show), and the mean training pose (no input at
+   all); then the per-frame latency.
 4. Write ``demo.png`` (every view with 2D overlays, the 3D skeleton, uncertainty) and ``demo.gif`` of the first
    sequence, ``demo.rrd`` (a Rerun recording of it, when rerun-sdk is installed) and ``report.json``.
 
@@ -27,14 +29,13 @@ import time
 from pathlib import Path
 
 from epfv2_zoo.commands.device import add_device, resolve_device
-from epfv2_zoo.commands.flags import add_deprecated, add_quiet
+from epfv2_zoo.commands.flags import DEFAULT_WEIGHTS, add_deprecated, add_quiet
 from epfv2_zoo.viz.rerun_log import INSTALL_HINT
 
-#: The weights the demo runs by default (bundled inside the package).
-DEFAULT_WEIGHTS = "epfv2-small.synth"
 #: What ``--train`` trains by default, and the synthetic recipe of each trainable record.
 DEFAULT_TRAIN = "epfv2-r18"
-TRAIN_RECIPES = {"epfv2-r18": "synthetic_r18", "epfv2-mnv4s": "synthetic_mnv4s"}
+#: (Not epfv2-mnv4s: it ships trained, from a two-stage recipe a bounded one-stage run would only shadow.)
+TRAIN_RECIPES = {"epfv2-r18": "synthetic_r18"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -152,14 +153,20 @@ def run(args: argparse.Namespace) -> int:
     on_device = [seq.to(device) for seq in seqs]  # the metrics compare predictions and labels where they are
     seconds: list[float] = []
     first = stream_batch(model, on_device[0], seconds=seconds)  # the figures' sequence, each step timed
-    probes = stream_probe_metrics(model, on_device, modes=("real", "blank"), pa_mpjpe=True)
+    # another clip's images need a second sequence (--sequences 1 leaves that row out)
+    probe_rows = {"blank": "blank images", "other": "another clip's images"}
+    if len(seqs) == 1:
+        del probe_rows["other"]
+    probes = stream_probe_metrics(model, on_device, modes=("real", *probe_rows), pa_mpjpe=True)
     mean_pose = mean_pose_metrics(SyntheticEgoDataset(data_cfg, "train"), seqs, model.skeleton)  # labels only
-    rows = {name: probes["real"], "  with blank images": probes["blank"], "mean training pose": mean_pose}
+    baselines = {**{row: probes[mode] for mode, row in probe_rows.items()}, "mean training pose": mean_pose}
+    rows = {name: probes["real"], **{f"  with {row}": probes[mode] for mode, row in probe_rows.items()},
+            "mean training pose": mean_pose}
     parts = list(dict(model.skeleton.part_groups))
     latency = sorted(seconds[1:])
     frames = sum(s.num_frames for s in seqs)
     report = {"model": name, "rig": model.default_rig.name, "sequences": len(seqs), "frames": frames, "units": "cm",
-              "streamed": probes["real"], "baselines": {"blank images": probes["blank"], "mean training pose": mean_pose},
+              "streamed": probes["real"], "baselines": baselines,
               "latency_ms_median": 1000 * latency[len(latency) // 2], "threads": torch.get_num_threads(),
               "device": str(device)}
     print(f"\n[demo] streamed {len(seqs)} held-out synthetic sequences, {frames} frames ({model.default_rig.name}, "
@@ -167,7 +174,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"  {'':<28}{'MPJPE':>7}{'MPJVE':>7}{'PA-MPJPE':>9}" + "".join(f"{p:>10}" for p in parts))
     for row_name, values in rows.items():
         print(_row(row_name, values, parts))
-    print("  (blank images: every pixel set to the sequence's mean, headset poses kept; mean training pose: no input)")
+    notes = {"blank": "blank images: every pixel set to the sequence's mean",
+             "other": "another clip's images: those of another held-out sequence"}
+    lines = [*(notes[mode] for mode in probe_rows), "headset poses kept; mean training pose: no input"]
+    print("  (" + ";\n   ".join(lines) + ")")
     where = f"CPU, {report['threads']} threads" if device.type == "cpu" else str(device)
     print(f"  latency {report['latency_ms_median']:.1f} ms per frame (median, eager fp32, {where})")
     seq = seqs[0]

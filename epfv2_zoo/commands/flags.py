@@ -19,6 +19,10 @@ import contextlib
 import sys
 from collections.abc import Iterator
 
+#: The weights ``epfv2 demo`` and ``epfv2 track`` run without ``--model`` (bundled inside the package): the zoo's
+#: default, EPFv2 MobileNetV4-S at 4 x 128 x 160, the one that meets the image-reliance goals
+#: (docs/results/weights.md, sixth round).
+DEFAULT_WEIGHTS = "epfv2-mnv4s.synth"
 #: Old split names -> the zoo's.
 RENAMED_SPLITS = {"validation": "val"}
 

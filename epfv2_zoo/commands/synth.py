@@ -21,20 +21,18 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from epfv2_zoo.commands.flags import add_image_size, add_quiet, add_split
-from epfv2_zoo.commands.track import DEFAULT_MODEL
+from epfv2_zoo.commands.flags import DEFAULT_WEIGHTS, add_image_size, add_quiet, add_split
 
 FORMATS = ("egobody3m", "frames")
 DEFAULT_FRAMES = 150
 
 
 def default_image_size() -> tuple[int, int]:
-    """``--image-size``'s default: the input size of the default model (:data:`DEFAULT_MODEL`, what ``epfv2 track``
-    runs), from the registry of its architecture; the data has no size of its own."""
-    from epfv2_zoo.hub.records import architecture_of_name
-    from epfv2_zoo.models.registry import get_config
+    """``--image-size``'s default: the input size of the default weights (:data:`DEFAULT_WEIGHTS`, what ``epfv2
+    track`` runs), from their record; the data has no size of its own."""
+    from epfv2_zoo.hub.records import get_record
 
-    size = get_config(architecture_of_name(DEFAULT_MODEL)).image_size
+    size = get_record(DEFAULT_WEIGHTS).config.image_size
     return int(size[0]), int(size[1])
 
 
@@ -56,7 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     h, w = default_image_size()
     add_image_size(parser, default=[h, w],
                    help=f"image size of every view in pixels, height and width (default {h} {w}: the input size of "
-                        f"the default model {DEFAULT_MODEL}; pass your model's, e.g. 256 320 for the EgoBody3M presets)")
+                        f"the default model {DEFAULT_WEIGHTS}; pass your model's, e.g. 256 320 for the EgoBody3M presets)")
     parser.add_argument("--seed", type=int, default=0, help="master seed of the synthetic data (default 0)")
     parser.add_argument("--frame", type=int, default=None, help="--preview: frame to draw (default: the middle one)")
     add_quiet(parser)

@@ -19,9 +19,7 @@ import argparse
 from pathlib import Path
 
 from epfv2_zoo.commands.device import DEVICE_HELP, add_device, resolve_device
-from epfv2_zoo.commands.flags import add_model, add_quiet
-
-DEFAULT_MODEL = "epfv2-small.synth"
+from epfv2_zoo.commands.flags import DEFAULT_WEIGHTS, add_model, add_quiet
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,9 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--poses", default=None,
                         help="headset poses (.json / .csv, world_from_headset in metres); optional for "
                              "--layout egobody3m (then the frame JSONs' poses)")
-    add_model(parser, default=DEFAULT_MODEL,
+    add_model(parser, default=DEFAULT_WEIGHTS,
               help=f"the weights to run: a weight name, hf-hub:org/repo[@rev] or a repo folder (default "
-                   f"{DEFAULT_MODEL})")
+                   f"{DEFAULT_WEIGHTS})")
     parser.add_argument("--out", type=Path, default=None,
                         help="predictions file (.npz; default <recording>/predictions.npz)")
     parser.add_argument("--json", type=Path, default=None, help="also write the predictions as JSON here")

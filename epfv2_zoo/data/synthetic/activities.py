@@ -1,4 +1,4 @@
-"""The classic ten activities of the synthetic motion (what the bundled ``epfv2-small-synth`` was trained on).
+"""The classic ten activities of the synthetic motion (what the bundled ``epfv2-small.synth`` was trained on).
 
 Each is a segment function of :mod:`~epfv2_zoo.data.synthetic.poses`; :data:`ACTIVITY_WEIGHTS` are their draw
 probabilities and :data:`MIN_SECONDS` the shortest segment of the kinds that need time to get down and up again.

@@ -79,7 +79,7 @@ class SyntheticConfig:
         held_out_kinds: kinds left out of every split but ``held_out``, which holds only them.
         limb_layers: blend arm and leg motion drawn independently of the activities over every procedural sequence
             (:mod:`~epfv2_zoo.data.synthetic.motion_layers`), so the headset trajectory does not announce the limbs;
-            ``False`` (the default) is the motion the bundled ``epfv2-small-synth`` was trained on.
+            ``False`` (the default) is the motion the bundled ``epfv2-small.synth`` was trained on.
         motion_dir: a folder of mocap files to mix in (module docstring); ``None`` = procedural motion only.
         motion_ratio: the fraction of ``motion_splits`` sequences whose motion comes from ``motion_dir``.
         motion_splits: the splits that take motion from ``motion_dir``.
