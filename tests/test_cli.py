@@ -161,3 +161,16 @@ def test_export_takes_the_image_size_in_pixels(tmp_path, capsys):
     assert main(["export", "--model", "epfv2-tiny", "--out", str(out), "--mode", "clip", "--frames", "2",
                  "--random-weights", "--no-check", "--image-size", "32", "48"]) == 0
     assert "views of 32x48" in capsys.readouterr().out
+
+
+def test_info_of_a_weight_name_describes_what_its_record_builds(capsys):
+    """`epfv2 info --model epfv2-mnv4s.synth` is the weights' network (128x160, the kpt head), not the paper-size
+    architecture that the bare `epfv2-mnv4s` prints."""
+    assert main(["info", "--model", "epfv2-mnv4s.synth", "--no-flops"]) == 0
+    weights = capsys.readouterr().out.splitlines()[0]
+    assert main(["info", "--model", "epfv2-mnv4s", "--no-flops"]) == 0
+    architecture = capsys.readouterr().out.splitlines()[0]
+    assert "4 views of 128x160" in weights and "refine head 'kpt'" in weights and "temporal w=8" in weights
+    assert "4 views of 256x320" in architecture and "refine head 'param'" in architecture
+    assert main(["info", "--model", "epfv2-mnv4s.nope"]) == 2
+    assert "unknown model or weight name 'epfv2-mnv4s.nope'" in capsys.readouterr().err

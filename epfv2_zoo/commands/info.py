@@ -22,7 +22,8 @@ from epfv2_zoo.commands.flags import add_image_size, add_model, add_quiet, image
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_model(parser, help="registered architecture name, e.g. epfv2-r18 (see `epfv2 info --list`)",
+    add_model(parser, help="registered architecture name, e.g. epfv2-r18 (see `epfv2 info --list`), or a weight name "
+                           "(epfv2-mnv4s.synth: its architecture with the weight's overrides, e.g. its input size)",
               old_positional="NAME")
     parser.add_argument("--list", action="store_true", help="list the registered architectures and exit")
     parser.add_argument("--zoo", action="store_true",
@@ -82,11 +83,15 @@ def run(args: argparse.Namespace) -> int:
     if args.list or not args.model:
         print("\n".join(list_models()))
         return 0
-    overrides = {}
+    architecture, overrides = args.model, {}
+    if args.model not in list_models():  # a weight name: what its record builds (UnknownModelError when neither)
+        from epfv2_zoo.hub.records import get_record
+
+        record = get_record(args.model)
+        architecture, overrides = record.architecture, dict(record.overrides)
     if args.image_size:
-        size = image_size(args, get_config(args.model).image_size)
-        overrides = {"image_size": size}
-    model = create_model(args.model, **overrides)
+        overrides["image_size"] = image_size(args, get_config(architecture, **overrides).image_size)
+    model = create_model(architecture, **overrides)
     if not args.no_flops:
         if not args.quiet:
             h, w = model.cfg.image_size
