@@ -17,9 +17,10 @@ from epfv2_zoo.export.onnx_export import export_onnx
 from epfv2_zoo.hub import load
 
 
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory):
-    model = load("epfv2-small-synth")
+@pytest.fixture(scope="module", params=["epfv2-small.synth", "epfv2-mnv4s.synth"])
+def exported(request, tmp_path_factory):
+    """Both bundled EPFv2 weights: the small model and the zoo's default (MobileNetV4-S at 128x160)."""
+    model = load(request.param)
     root = tmp_path_factory.mktemp("runtime")
     path = export_onnx(model, root / "small_stream.onnx", "stream").path
     for mode in ("encoder", "decoder"):
