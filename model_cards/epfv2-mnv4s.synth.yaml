@@ -6,7 +6,7 @@ architecture: epfv2-mnv4s
 # through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
 repo_id: epfv2-zoo/epfv2-mnv4s.synth
-revision: 5ab7add54beff200eeaf0bb98ccec742bef03295
+revision: a27230b8035c32b8d7e6c84688e378d947923846
 files:
   config.json: ba84f335bce445ca882b110ac1d682b5e5a323b736aa2a7fd4260f9da3f2eaf8
   model.safetensors: b704248cbd073399ad491a0d0c822f44868a1454b17b429651339f2b2e500858

@@ -17,6 +17,7 @@ import sys
 
 import pytest
 import torch
+import yaml
 from huggingface_hub import constants
 
 import epfv2_zoo
@@ -65,6 +66,7 @@ def test_bundled_folder_matches_its_record_and_is_small(name):
     assert repo.architecture == record.architecture
     assert repo.metrics.values == record.metrics and repo.metrics.command == record.metrics_command
     assert repo.training.recipe in record.metrics_dataset and (folder / "config.yaml").is_file()
+    assert yaml.safe_load((folder / "config.yaml").read_text())["ckpt_path"] is None  # it repeats the run
     card = (folder / "README.md").read_text()
     for key, value in repo.metrics.values.items():
         assert f"| {key} |" in card and f"{value:.2f}" in card

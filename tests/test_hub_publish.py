@@ -11,6 +11,7 @@ from types import SimpleNamespace
 
 import pytest
 import torch
+import yaml
 from huggingface_hub import CommitOperationAdd, HfApi, ModelCard, constants
 
 from epfv2_zoo.cli import main
@@ -126,3 +127,15 @@ def test_metrics_file_without_provenance_is_refused(checkpoint, tmp_path, capsys
         rc = main(["publish", str(ckpt), "--name", "x", "--repo-id", "me/x", "--out", str(tmp_path / "o"),
                    "--metrics-file", str(tmp_path / "m.json"), "--training-data", "t"])
     assert rc == 2 and "dataset and the command" in capsys.readouterr().err
+
+
+def test_a_resumed_runs_config_is_published_without_its_resume_point():
+    """config.yaml is there for `epfv2 fit --config config.yaml` to repeat the run: a resume point of the machine that
+    trained it would make that look for a checkpoint the user does not have; the comment keeps the provenance."""
+    from epfv2_zoo.hub.publish import repeatable_run_config
+
+    text = "trainer:\n  max_steps: 9000\nckpt_path: runs/x/checkpoints/epoch=19-step=7600.ckpt\n"
+    out = repeatable_run_config(text)
+    assert yaml.safe_load(out) == {"trainer": {"max_steps": 9000}, "ckpt_path": None}
+    assert "resumed from runs/x/checkpoints/epoch=19-step=7600.ckpt" in out
+    assert repeatable_run_config("ckpt_path: null\n") == "ckpt_path: null\n"

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -203,7 +204,7 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str,
     save_weights(model, out / "model.safetensors")
     rig.save(out / "rig.json")
     if run_config is not None:
-        (out / RUN_CONFIG_FILE).write_text(run_config)
+        (out / RUN_CONFIG_FILE).write_text(repeatable_run_config(run_config))
     elif (out / RUN_CONFIG_FILE).exists():
         (out / RUN_CONFIG_FILE).unlink()  # a stale run config from an earlier publish into this folder
     card = render_card(repo, record, repo_id=repo_id, num_parameters=sum(p.numel() for p in model.parameters()),
@@ -212,6 +213,17 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str,
     (out / CARD_FILE).write_text(card)
     files = (*REPO_FILES, CARD_FILE) + ((RUN_CONFIG_FILE,) if run_config is not None else ())
     return PublishedFolder(path=out, sha256={f: file_sha256(out / f) for f in files}, config=repo)
+
+
+_RESUMED_FROM = re.compile(r"^ckpt_path: (?!null\s*$)(.+)$", flags=re.M)
+
+
+def repeatable_run_config(run_config: str) -> str:
+    """The run's LightningCLI config with a resume point (top-level ``ckpt_path``) cleared, in a comment on the same
+    line, so that ``epfv2 fit --config config.yaml`` repeats the run from its start instead of looking for a
+    checkpoint of the machine that trained it."""
+    return _RESUMED_FROM.sub(lambda m: f"ckpt_path: null  # the run was resumed from {m.group(1).strip()}",
+                             run_config)
 
 
 def publish_checkpoint(checkpoint: str | Path, out_dir: str | Path, name: str, *, rig: Any = None,

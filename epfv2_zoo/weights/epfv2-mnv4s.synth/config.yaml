@@ -160,5 +160,5 @@ data:
     num_workers: 0
     max_train_clips: null
     max_eval_clips: null
-ckpt_path: runs/synthetic_mnv4s_wide_9k/checkpoints/epoch=19-step=7600.ckpt
+ckpt_path: null  # the run was resumed from runs/synthetic_mnv4s_wide_9k/checkpoints/epoch=19-step=7600.ckpt
 weights_only: null
