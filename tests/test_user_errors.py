@@ -47,7 +47,7 @@ def test_a_user_mistake_is_one_line_and_exit_status_2(command, tmp_path, capsys)
 
 
 def test_debug_shows_the_traceback(monkeypatch):
-    with pytest.raises(ValueError, match="unknown model 'epfv2-r81'"):
+    with pytest.raises(ValueError, match="unknown model or weight name 'epfv2-r81'"):
         main(["info", "--model", "epfv2-r81", "--debug"])
     monkeypatch.setenv("EPFV2_DEBUG", "1")
     with pytest.raises(ValueError, match="unknown model"):
