@@ -54,7 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     h, w = default_image_size()
     add_image_size(parser, default=[h, w],
                    help=f"image size of every view in pixels, height and width (default {h} {w}: the input size of "
-                        f"the default model {DEFAULT_WEIGHTS}; pass your model's, e.g. 256 320 for the EgoBody3M presets)")
+                        f"the default model {DEFAULT_WEIGHTS}; pass your model's, e.g. 256 320 for the EgoBody3M "
+                        "presets)")
     parser.add_argument("--seed", type=int, default=0, help="master seed of the synthetic data (default 0)")
     parser.add_argument("--frame", type=int, default=None, help="--preview: frame to draw (default: the middle one)")
     add_quiet(parser)

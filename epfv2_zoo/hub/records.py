@@ -49,8 +49,9 @@ installed into this machine's Hugging Face cache, e.g. by ``epfv2 demo``; no pin
 cache, where ``epfv2 demo --train`` puts one).
 
 The input contract (views, channels, image size, normalisation) is *derived* from the architecture's registered
-config with the record's ``overrides`` and from the backbone record, not copied into the facts file; a card's ``base_model`` comes from the trained weights'
-``config.json`` (only when the backbone really started from timm's pretrained weights).
+config with the record's ``overrides`` and from the backbone record, not copied into the facts file; a card's
+``base_model`` comes from the trained weights' ``config.json`` (only when the backbone really started from timm's
+pretrained weights).
 
 Extra records: ``EPFV2_ZOO_RECORDS`` holds facts files or folders of them (``os.pathsep``-separated); their
 records are added to, and override by name, the built-in ones (used by tests and by private deployments).
