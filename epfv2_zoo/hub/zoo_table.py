@@ -12,13 +12,13 @@ from __future__ import annotations
 from epfv2_zoo.hub.records import PLANNED_STATUS, WeightRecord, get_record, list_planned, load_records
 
 
-def _parameters(record: WeightRecord) -> str:
+def _parameters(cfg) -> str:
     import torch
 
     from epfv2_zoo.models.build import build_model
 
     with torch.device("meta"):
-        n = sum(p.numel() for p in build_model(record.config).parameters())
+        n = sum(p.numel() for p in build_model(cfg).parameters())
     return f"{n / 1e6:.2f} M"
 
 
@@ -50,7 +50,7 @@ def zoo_table() -> str:
         cfg = r.config
         h, w = cfg.image_size
         lines.append(f"| `{r.name}` | `{r.architecture}` | `{cfg.backbone.name}` | {cfg.num_views} x {h} x {w} | "
-                     f"{_parameters(r)} | {_trained_on(r)} | {r.status} | {_metric(r, 'mpjpe')} | "
+                     f"{_parameters(cfg)} | {_trained_on(r)} | {r.status} | {_metric(r, 'mpjpe')} | "
                      f"{_metric(r, 'mpjve')} | {_card(r)} |")
     return "\n".join(lines) + "\n\n" + planned_section()
 
