@@ -139,3 +139,56 @@ def test_a_resumed_runs_config_is_published_without_its_resume_point():
     assert yaml.safe_load(out) == {"trainer": {"max_steps": 9000}, "ckpt_path": None}
     assert "resumed from runs/x/checkpoints/epoch=19-step=7600.ckpt" in out
     assert repeatable_run_config("ckpt_path: null\n") == "ckpt_path: null\n"
+
+
+def test_float16_storage_halves_the_file_and_loads_back_as_float32(checkpoint, tmp_path):
+    """`epfv2 publish --dtype float16`: every floating-point tensor is stored as float16 (integer buffers keep their
+    dtype), config.json and the card say so, `load` returns float32 parameters equal to the float16-rounded ones, and
+    a republish of the folder keeps the stored file byte for byte."""
+    from safetensors import safe_open
+
+    ckpt, model = checkpoint
+    full, half = tmp_path / "full", tmp_path / "half"
+    with pytest.warns(UserWarning, match="teacher"):
+        assert main(["publish", str(ckpt), "--name", "x", "--repo-id", "me/x", "--out", str(full),
+                     "--training-data", "t"]) == 0
+    with pytest.warns(UserWarning, match="teacher"):
+        assert main(["publish", str(ckpt), "--name", "x", "--repo-id", "me/x", "--out", str(half),
+                     "--training-data", "t", "--dtype", "float16"]) == 0
+    with safe_open(str(half / "model.safetensors"), "pt") as f:
+        stored = {k: f.get_tensor(k) for k in f.keys()}
+    assert {v.dtype for v in stored.values() if v.is_floating_point()} == {torch.float16}
+    state = model.state_dict()
+    assert all(stored[k].dtype == v.dtype for k, v in state.items() if not v.is_floating_point())
+    ratio = (half / "model.safetensors").stat().st_size / (full / "model.safetensors").stat().st_size
+    assert 0.45 < ratio < 0.55, ratio
+    assert json.loads((half / "config.json").read_text())["weights_dtype"] == "float16"
+    assert "weights_dtype" not in json.loads((full / "config.json").read_text())  # float32 repos read as before
+    assert "| Weights | `model.safetensors`, float16 (half the size of float32)" in (half / "README.md").read_text()
+    loaded = load(half)
+    for name, p in state.items():
+        got = loaded.state_dict()[name]
+        if p.is_floating_point():
+            assert got.dtype == torch.float32 and torch.equal(got, p.half().float()), name
+    again = tmp_path / "again"
+    assert main(["publish", str(half), "--name", "x", "--repo-id", "me/x", "--out", str(again),
+                 "--training-data", "t"]) == 0
+    assert file_sha256(again / "model.safetensors") == file_sha256(half / "model.safetensors")
+
+
+def test_a_weights_dtype_that_is_not_the_stored_one_is_refused(checkpoint, tmp_path, capsys):
+    from epfv2_zoo.hub.errors import RepoFormatError
+
+    ckpt, _ = checkpoint
+    with pytest.warns(UserWarning, match="teacher"):
+        rc = main(["publish", str(ckpt), "--name", "x", "--repo-id", "me/x", "--out", str(tmp_path / "o"),
+                   "--training-data", "t", "--dtype", "bfloat16"])
+    assert rc == 2 and "'bfloat16' is not one of float32, float16" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+    with pytest.warns(UserWarning, match="teacher"):
+        assert main(["publish", str(ckpt), "--name", "x", "--repo-id", "me/x", "--out", str(tmp_path / "f"),
+                     "--training-data", "t"]) == 0
+    config = json.loads((tmp_path / "f" / "config.json").read_text())
+    (tmp_path / "f" / "config.json").write_text(json.dumps({**config, "weights_dtype": "float16"}))
+    with pytest.raises(RepoFormatError, match="says weights_dtype float16, but .* stored as torch.float32"):
+        load(tmp_path / "f")

@@ -37,6 +37,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rig", default=None, help="rig file (.json/.yaml) when the checkpoint has none")
     parser.add_argument("--run-config", default=None,
                         help="the run's LightningCLI config.yaml, for checkpoints that do not carry it")
+    # no argparse choices: they live in epfv2_zoo.hub.repo_config (WEIGHTS_DTYPES), which `epfv2 --help` must not
+    # import (it brings torch); publish names them on a wrong value
+    parser.add_argument("--dtype", default=None,
+                        help="how model.safetensors stores the weights: float16 halves the file, and load() casts "
+                             "them back to float32 (default: the input's: float32 for a checkpoint, a folder's own). "
+                             "Measure the card's metrics on the folder written, then republish it with them")
     parser.add_argument("--install", action="store_true", help="install the folder into the local HF cache")
     parser.add_argument("--bundle", action="store_true",
                         help="print the record lines that ship the folder inside the package (status: bundled)")
@@ -76,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
         metrics=read_metrics_file(args.metrics_file) if args.metrics_file else None,
         metrics_dataset=args.metrics_dataset, metrics_command=args.metrics_command,
         training_data=args.training_data, teacher=args.teacher, repo_id=args.repo_id, bundle=args.bundle,
-        run_config=Path(args.run_config).read_text() if args.run_config else None)
+        run_config=Path(args.run_config).read_text() if args.run_config else None, weights_dtype=args.dtype)
     print(f"wrote {folder.path}: " + ", ".join(f"{f} (sha256 {h[:12]})" for f, h in folder.sha256.items()))
     if args.install:
         commit = install_to_cache(folder.path, args.repo_id)

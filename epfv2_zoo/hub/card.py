@@ -132,6 +132,7 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
         "backbone": cfg.backbone.name,
         "base_model": base_model_of(repo),
         "num_parameters": f"{num_parameters / 1e6:.2f} M" if num_parameters >= 1e5 else f"{num_parameters:,}",
+        "weights_dtype": repo.weights_dtype,
         "repo_id": repo_id or (record.repo_id if record else "not published"),
         "status": _status_text(record, status),
         "license_text": license_text,

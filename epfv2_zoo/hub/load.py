@@ -266,8 +266,9 @@ def _build(files: dict[str, Path], info: dict[str, Any], map_location: Any, stri
         raise RepoFormatError(f"{files['rig.json']}: {rig.num_views} views / {rig.channels} channels, but the model "
                               f"takes {repo.model.num_views} / {repo.model.backbone.in_chans}")
     model = build_epfv2(inference_config(repo.model))
-    load_state_checked(model, read_weights(files["model.safetensors"], map_location), str(files["model.safetensors"]),
-                       strict=strict)
+    # a float16 file is cast to the float32 parameters by load_state_dict's copy
+    load_state_checked(model, read_weights(files["model.safetensors"], map_location, dtype=repo.weights_dtype),
+                       str(files["model.safetensors"]), strict=strict)
     model.to(map_location).eval()
     model.default_rig = rig
     hub_info = HubInfo(

@@ -36,7 +36,8 @@ from epfv2_zoo.hub.records import (
     is_weight_name,
     load_facts,
 )
-from epfv2_zoo.hub.repo_config import LicenseInfo, MetricsInfo, RepoConfig, TrainingInfo, architecture_of
+from epfv2_zoo.hub.repo_config import (WEIGHTS_DTYPES, LicenseInfo, MetricsInfo, RepoConfig, TrainingInfo,
+                                       architecture_of)
 from epfv2_zoo.hub.weights import load_state_checked, read_weights, save_weights
 
 CARD_FILE = "README.md"
@@ -57,6 +58,7 @@ class Checkpoint:
     recipe: str | None = None
     dropped_teacher_keys: int = 0
     run_config: str | None = None  # the LightningCLI config (YAML) of the training run
+    weights_dtype: str = WEIGHTS_DTYPES[0]  # how its floating-point weights are stored (a republish keeps it)
 
 
 @dataclass
@@ -128,9 +130,10 @@ def read_repo_folder(path: str | Path) -> Checkpoint:
         raise RepoFormatError(f"{folder} is not a published repo folder: {', '.join(missing)} missing")
     repo = RepoConfig.load(folder / "config.json")
     run_config = folder / RUN_CONFIG_FILE
-    return Checkpoint(state_dict=read_weights(folder / "model.safetensors"), model_config=repo.model,
-                      rig=Rig.load(folder / "rig.json"), recipe=repo.training.recipe,
-                      run_config=run_config.read_text() if run_config.is_file() else None)
+    return Checkpoint(state_dict=read_weights(folder / "model.safetensors", dtype=repo.weights_dtype),
+                      model_config=repo.model, rig=Rig.load(folder / "rig.json"), recipe=repo.training.recipe,
+                      run_config=run_config.read_text() if run_config.is_file() else None,
+                      weights_dtype=repo.weights_dtype)
 
 
 def as_metrics_info(metrics: MetricsInfo | dict[str, float] | None, dataset: str | None = None,
@@ -161,7 +164,7 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str,
                   metrics: MetricsInfo | dict[str, float] | None = None, *, metrics_dataset: str | None = None,
                   metrics_command: str | None = None, training_data: str | None = None, recipe: str | None = None,
                   teacher: str | None = None, repo_id: str | None = None, bundle: bool = False,
-                  run_config: str | None = None) -> PublishedFolder:
+                  run_config: str | None = None, weights_dtype: str = WEIGHTS_DTYPES[0]) -> PublishedFolder:
     """Write the repo folder of an in-memory EPFv2 (the student only) to ``out_dir``.
 
     Args:
@@ -178,6 +181,10 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str,
         bundle: the folder is to ship inside the package (the card says so).
         run_config: the LightningCLI config (YAML) of the training run, written as ``config.yaml`` and linked from
             the card.
+        weights_dtype: how ``model.safetensors`` stores the floating-point weights (``float16`` halves the file;
+            :func:`epfv2_zoo.load` casts them back to float32). Measure the card's metrics on the published folder,
+            then republish it with them (``epfv2 publish FOLDER --metrics-file ...``), so that they are the numbers
+            of the stored weights.
     """
     cfg = model.cfg
     record = load_facts().get(name)
@@ -197,11 +204,11 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str,
         name=name, architecture=architecture, model=cfg,
         training=TrainingInfo(data=data, rig=rig.name, recipe=recipe, teacher=teacher),
         metrics=as_metrics_info(metrics, metrics_dataset, metrics_command),
-        license=_license_for(cfg, teacher))
+        license=_license_for(cfg, teacher), weights_dtype=weights_dtype)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     repo.save(out / "config.json")
-    save_weights(model, out / "model.safetensors")
+    save_weights(model, out / "model.safetensors", weights_dtype)
     rig.save(out / "rig.json")
     if run_config is not None:
         (out / RUN_CONFIG_FILE).write_text(repeatable_run_config(run_config))
@@ -230,12 +237,13 @@ def publish_checkpoint(checkpoint: str | Path, out_dir: str | Path, name: str, *
                        metrics: MetricsInfo | dict[str, float] | None = None, metrics_dataset: str | None = None,
                        metrics_command: str | None = None, training_data: str | None = None,
                        teacher: str | None = None, repo_id: str | None = None, bundle: bool = False,
-                       run_config: str | None = None) -> PublishedFolder:
+                       run_config: str | None = None, weights_dtype: str | None = None) -> PublishedFolder:
     """Write the repo folder of a training checkpoint (the student only; see :func:`read_checkpoint`), or of a
     published repo folder (:func:`read_repo_folder`: republished, e.g. with re-measured ``metrics``).
 
     ``metrics`` (e.g. ``epfv2 evaluate --out``'s file) go on the card; the checkpoint's own metrics (the run's last
-    validation) never do. ``rig`` replaces its rig (required when the checkpoint has none). Other arguments:
+    validation) never do. ``rig`` replaces its rig (required when the checkpoint has none). ``weights_dtype``
+    defaults to the input's (float32 for a training checkpoint, a folder's own). Other arguments:
     :func:`publish_model`.
     """
     from epfv2_zoo.hub.repo_config import inference_config
@@ -253,7 +261,8 @@ def publish_checkpoint(checkpoint: str | Path, out_dir: str | Path, name: str, *
     return publish_model(model, rig, out_dir, name, metrics, metrics_dataset=metrics_dataset,
                          metrics_command=metrics_command, training_data=training_data, recipe=ckpt.recipe,
                          teacher=teacher, repo_id=repo_id, bundle=bundle,
-                         run_config=run_config if run_config is not None else ckpt.run_config)
+                         run_config=run_config if run_config is not None else ckpt.run_config,
+                         weights_dtype=weights_dtype or ckpt.weights_dtype)
 
 
 def push_folder(folder: str | Path, repo_id: str, *, private: bool | None = None, token: str | None = None,

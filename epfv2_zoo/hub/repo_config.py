@@ -24,7 +24,10 @@ Hub) holds exactly::
                   "baselines": {"mean training pose": {"mpjpe": 18.3}}},  # optional rows measured beside them
       "training": {"data": "...", "recipe": "recipes/x.yaml" | null, "teacher": "epfv2-dinov3-b" | null,
                    "rig": "synthetic_egobody3m"},
-      "license": {"id": "apache-2.0", "name": null, "link": null}   # Hub license id; "other" + name + link
+      "license": {"id": "apache-2.0", "name": null, "link": null},  # Hub license id; "other" + name + link
+      "weights_dtype": "float16"              # optional: how model.safetensors stores its floating-point tensors
+                                              # (float32 when absent; written only when it is not float32, so a
+                                              # float32 repo reads the same as before); load() returns float32
     }
 """
 
@@ -41,6 +44,8 @@ from epfv2_zoo.models.config import EPFv2Config
 
 FORMAT = "epfv2_zoo/1"
 CUSTOM = "custom"
+#: How ``model.safetensors`` may store its floating-point tensors (``torch`` dtype names); the first is the default.
+WEIGHTS_DTYPES = ("float32", "float16")
 #: Config fields that only matter while training; a config equal to a registered one up to these is that one.
 TRAINING_ONLY_FIELDS = (("backbone", "pretrained"), ("backbone", "freeze"), ("backbone", "drop_path_rate"),
                         ("decoder", "dropout"))
@@ -114,11 +119,19 @@ class RepoConfig:
     training: TrainingInfo
     metrics: MetricsInfo = field(default_factory=MetricsInfo)
     license: LicenseInfo = field(default_factory=LicenseInfo)
+    weights_dtype: str = WEIGHTS_DTYPES[0]
+
+    def __post_init__(self) -> None:
+        if self.weights_dtype not in WEIGHTS_DTYPES:
+            raise RepoFormatError(f"weights_dtype {self.weights_dtype!r} is not one of {', '.join(WEIGHTS_DTYPES)}")
 
     def to_dict(self) -> dict[str, Any]:
-        return {"format": FORMAT, "name": self.name, "architecture": self.architecture, "model": self.model.to_dict(),
-                "metrics": dataclasses.asdict(self.metrics), "training": dataclasses.asdict(self.training),
-                "license": dataclasses.asdict(self.license)}
+        d = {"format": FORMAT, "name": self.name, "architecture": self.architecture, "model": self.model.to_dict(),
+             "metrics": dataclasses.asdict(self.metrics), "training": dataclasses.asdict(self.training),
+             "license": dataclasses.asdict(self.license)}
+        if self.weights_dtype != WEIGHTS_DTYPES[0]:
+            d["weights_dtype"] = self.weights_dtype
+        return d
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "config.json") -> "RepoConfig":
@@ -128,7 +141,7 @@ class RepoConfig:
             raise RepoFormatError(f"{source}: 'format' is {data.get('format')!r}, this version reads {FORMAT!r}"
                                   " (is this an epfv2_zoo repo? upgrade epfv2_zoo if the format is newer)")
         keys = {"format", "name", "architecture", "model", "metrics", "training", "license"}
-        unknown, missing = sorted(set(data) - keys), sorted(keys - set(data))
+        unknown, missing = sorted(set(data) - keys - {"weights_dtype"}), sorted(keys - set(data))
         if unknown or missing:
             raise RepoFormatError(f"{source}: unknown keys {unknown}, missing keys {missing}")
         try:
@@ -136,7 +149,8 @@ class RepoConfig:
                        model=EPFv2Config.from_dict(data["model"]),
                        metrics=_sub(MetricsInfo, data["metrics"], "metrics"),
                        training=_sub(TrainingInfo, data["training"], "training"),
-                       license=_sub(LicenseInfo, data["license"], "license"))
+                       license=_sub(LicenseInfo, data["license"], "license"),
+                       weights_dtype=_str(data.get("weights_dtype", WEIGHTS_DTYPES[0]), "weights_dtype"))
         except (ValueError, TypeError) as e:  # RepoFormatError is a ValueError; config errors too
             raise RepoFormatError(f"{source}: {e}") from None
 

@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 from epfv2_zoo.hub.errors import RepoFormatError, WeightsMismatchError
+from epfv2_zoo.hub.repo_config import WEIGHTS_DTYPES
 from epfv2_zoo.models.state_dict import describe_problems, listing, state_dict_problems
 
 
@@ -31,23 +32,36 @@ def load_state_checked(model: nn.Module, state: Mapping[str, torch.Tensor], sour
     model.load_state_dict(dict(state), strict=strict)
 
 
-def save_weights(model: nn.Module, path: str | Path) -> None:
-    """Write ``model.state_dict()`` to ``path`` as safetensors (CPU, contiguous)."""
+def save_weights(model: nn.Module, path: str | Path, dtype: str = WEIGHTS_DTYPES[0]) -> None:
+    """Write ``model.state_dict()`` to ``path`` as safetensors (CPU, contiguous), its floating-point tensors stored
+    as ``dtype`` (one of :data:`~epfv2_zoo.hub.repo_config.WEIGHTS_DTYPES`; integer buffers keep theirs)."""
     from safetensors.torch import save_file
 
-    state = {k: v.detach().to("cpu").contiguous() for k, v in model.state_dict().items()}
+    if dtype not in WEIGHTS_DTYPES:
+        raise ValueError(f"weights dtype {dtype!r} is not one of {', '.join(WEIGHTS_DTYPES)}")
+    store = getattr(torch, dtype)
+    state = {k: v.detach().to("cpu", store if v.is_floating_point() else v.dtype).contiguous()
+             for k, v in model.state_dict().items()}
     # One metadata key: safetensors writes its metadata map in hash order, so two keys would make the bytes (and
     # the sha256 a record pins) differ between two publishes of the same weights. config.json holds the format.
     save_file(state, str(path), metadata={"format": "pt"})
     os.chmod(path, 0o644)  # safetensors creates the file 0600; a bundled or uploaded file must be world-readable
 
 
-def read_weights(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
-    """Read a safetensors state dict; :class:`RepoFormatError` when the file is not safetensors."""
+def read_weights(path: str | Path, map_location: str | torch.device = "cpu",
+                 dtype: str | None = None) -> dict[str, torch.Tensor]:
+    """Read a safetensors state dict; :class:`RepoFormatError` when the file is not safetensors, or when ``dtype``
+    (what its ``config.json`` states) is given and a floating-point tensor is stored otherwise."""
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
     try:
-        return load_file(str(path), device=str(map_location))
+        state = load_file(str(path), device=str(map_location))
     except (SafetensorError, OSError) as e:
         raise RepoFormatError(f"{path}: not a readable safetensors file ({e})") from None
+    if dtype is not None:
+        wrong = sorted(k for k, v in state.items() if v.is_floating_point() and v.dtype != getattr(torch, dtype))
+        if wrong:
+            raise RepoFormatError(f"{path}: config.json says weights_dtype {dtype}, but {len(wrong)} tensors are "
+                                  f"stored as {state[wrong[0]].dtype} ({listing(wrong)})")
+    return state
