@@ -25,7 +25,8 @@ model:
   init_args:
     arch: epfv2-mnv4s              # registered architecture (epfv2 info --list)
     encoder_from: runs/synthetic_heatmap_mnv4s/checkpoints/last.ckpt   # the heatmap-pre-trained backbone (strict)
-    freeze_backbone: true          # keep it (and its BatchNorm statistics) fixed
+    freeze_backbone: true          # keep its weights fixed
+    frozen_bn_stats: updated       # its BatchNorm statistics follow the data (as the bundled weights trained)
     overrides:                     # config switches, "section__field": value
       image_size: [128, 160]       # model input (H, W); multiples of the backbone stride (32)
       backbone__feature_level: -2  # stride 16 (8x10 tokens a view), as pre-trained by synthetic_heatmap_mnv4s

@@ -23,7 +23,8 @@ model:
   init_args:
     arch: epfv2-small              # registered architecture (epfv2 info --list): epfv2-tiny's decoder, 4 views of 64x96
     encoder_from: runs/synthetic_heatmap/checkpoints/last.ckpt   # the heatmap-pre-trained backbone (strict load)
-    freeze_backbone: true          # keep it (and its BatchNorm statistics) fixed: trained jointly, it is unlearnt
+    freeze_backbone: true          # keep its weights fixed: trained jointly, it is unlearnt
+    frozen_bn_stats: updated       # its BatchNorm statistics follow the data (as the bundled weights trained)
     overrides: {}                  # config switches, "section__field": value (epfv2-small as registered)
     optim:
       lr: 0.002                    # AdamW learning rate (a small model, a short run)

@@ -117,6 +117,10 @@ def _with_new_data_fields(flat: dict) -> dict:
         flat.setdefault("model.init_args.optim.backbone_lr_scale", 1.0)
     if "model.init_args.freeze_backbone" in flat:  # EPFv2Supervised and its subclasses
         flat.setdefault("model.init_args.performance", None)
+        # the snapshot's runs updated a frozen backbone's BatchNorm statistics (Lightning fits a module in the mode
+        # it was built in, and nothing switched those layers to eval); the recipes that freeze one now say so
+        flat.setdefault("model.init_args.frozen_bn_stats",
+                        "updated" if flat["model.init_args.freeze_backbone"] else "fixed")
     if "model.init_args.head_channels" in flat:  # HeatmapPretrain
         flat.setdefault("model.init_args.head", "deconv")
     return flat

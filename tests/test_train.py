@@ -167,14 +167,18 @@ def test_shuffle_order_follows_the_run_seed(monkeypatch):
 def test_frozen_parts_keep_their_batchnorm_statistics_and_trainable_patterns():
     from epfv2_zoo.train.supervised import EPFv2Supervised
 
-    frozen = EPFv2Supervised(arch="epfv2-tiny", freeze_backbone=True).train()
-    bns = [m for m in frozen.model.backbone.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
-    assert bns and all(not m.training for m in bns)  # frozen: running statistics are not updated
-    assert frozen.model.query.training  # the rest trains
+    # as built (Lightning fits a module in the mode it was built in) and after train()
+    for frozen in (EPFv2Supervised(arch="epfv2-tiny", freeze_backbone=True),
+                   EPFv2Supervised(arch="epfv2-tiny", freeze_backbone=True).train()):
+        bns = [m for m in frozen.model.backbone.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
+        assert bns and all(not m.training for m in bns)  # frozen: running statistics are not updated
+        assert frozen.model.query.training  # the rest trains
     only = EPFv2Supervised(arch="epfv2-tiny", trainable=["^camera_embedding_", r"cross_attn\.out_proj\."])
     names = {n for n, p in only.model.named_parameters() if p.requires_grad}
     assert names and all(n.startswith("camera_embedding_") or ".cross_attn.out_proj." in n for n in names)
     assert "camera_embedding_refine" in names and any(n.endswith("cross_attn.out_proj.weight") for n in names)
+    assert all(not m.training for m in only.model.backbone.modules()
+               if isinstance(m, torch.nn.modules.batchnorm._BatchNorm))
     assert all(not m.training for m in only.train().model.backbone.modules()
                if isinstance(m, torch.nn.modules.batchnorm._BatchNorm))
     with pytest.raises(ValueError, match="match no parameter"):

@@ -143,7 +143,12 @@ class EPFv2Supervised(FusedAwareClipping, L.LightningModule):
         init_from: start from published weights (name, ``hf-hub:org/repo@rev`` or folder; through ``epfv2_zoo.load``).
         encoder_from: initialise the backbone from an encoder heatmap pre-training checkpoint (strict load,
             explicit prefix remap; ``epfv2_zoo.models.encoder_io``). Not together with ``init_from`` (ValueError).
-        freeze_backbone: keep the image encoder fixed (fine-tuning on little data), its BatchNorm statistics included.
+        freeze_backbone: keep the image encoder's weights fixed (fine-tuning on little data, a two-stage recipe's
+            second stage).
+        frozen_bn_stats: the running statistics of the BatchNorm layers whose weights are all frozen
+            (``freeze_backbone``, ``trainable``): ``fixed`` (a frozen part is frozen whole: those layers stay in
+            eval mode) or ``updated`` from the training batches (the layers train, their weights stay fixed; how the
+            bundled synthetic weights' second stages were trained).
         trainable: train only the parameters whose name matches one of these regular expressions (``re.search`` on
             ``model.named_parameters()`` names), e.g. ``["^camera_embedding_", "cross_attn\\.out_proj\\."]`` for the
             rig-dependent parts only; every pattern must match something. None = all (minus a frozen backbone).
@@ -162,13 +167,17 @@ class EPFv2Supervised(FusedAwareClipping, L.LightningModule):
                  encoder_from: str | None = None, freeze_backbone: bool = False, loss: EPFv2LossConfig | None = None,
                  schedule: LossScheduleConfig | None = None, optim: OptimConfig | None = None,
                  metric_units: Literal["cm", "mm"] = "cm", recipe: str | None = None,
-                 trainable: list[str] | None = None, performance: PerformanceConfig | None = None) -> None:
+                 trainable: list[str] | None = None, performance: PerformanceConfig | None = None,
+                 frozen_bn_stats: Literal["fixed", "updated"] = "fixed") -> None:
         super().__init__()
         if init_from is not None and encoder_from is not None:
             raise ValueError(f"init_from ({init_from!r}) and encoder_from ({encoder_from!r}) both set the backbone: the "
                              "encoder would silently replace the published one. Set encoder_from to null to start from "
                              "init_from, or init_from to null to start from the encoder")
         self.save_hyperparameters()
+        if frozen_bn_stats not in ("fixed", "updated"):
+            raise ValueError(f"frozen_bn_stats is 'fixed' or 'updated', got {frozen_bn_stats!r}")
+        self.frozen_bn_stats = frozen_bn_stats
         self.loss_cfg = loss or EPFv2LossConfig()
         self.schedule_cfg = schedule or LossScheduleConfig()
         self.optim_cfg = optim or OptimConfig()
@@ -185,6 +194,9 @@ class EPFv2Supervised(FusedAwareClipping, L.LightningModule):
                 p.requires_grad_(False)
         if trainable is not None:
             restrict_trainable(self.model, trainable)
+        # Lightning does not call train() before fitting (it keeps the mode a module was built in), so the frozen
+        # BatchNorm layers are put in eval mode here as well as in train() below
+        self.train(self.training)
         apply_performance(self.model.backbone, performance or PerformanceConfig())
         self.rig_dict: dict | None = None
         self.recipe = recipe
@@ -211,10 +223,11 @@ class EPFv2Supervised(FusedAwareClipping, L.LightningModule):
         return tuple(self.model.cfg.image_size)
 
     def train(self, mode: bool = True) -> "EPFv2Supervised":
-        """Lightning's train/eval switch; BatchNorm layers whose parameters are all frozen stay in eval mode, so a
-        frozen part keeps its running statistics too (they are weights as much as the affine ones)."""
+        """Lightning's train/eval switch; with ``frozen_bn_stats="fixed"`` BatchNorm layers whose parameters are all
+        frozen stay in eval mode, so a frozen part keeps its running statistics too (they are weights as much as the
+        affine ones)."""
         super().train(mode)
-        if mode:
+        if mode and self.frozen_bn_stats == "fixed":
             for m in self.model.modules():
                 params = list(m.parameters(recurse=False))
                 if isinstance(m, nn.modules.batchnorm._BatchNorm) and params and not any(p.requires_grad for p in params):

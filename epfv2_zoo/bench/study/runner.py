@@ -130,6 +130,8 @@ def train_and_evaluate(spec: RunSpec, device: Any = "cpu", progress: bool = True
         return _mean_pose_metrics(shared(config=data, batch_size=spec.batch_size), spec.eval_clip_len)
     kwargs = dict(arch=spec.arch, overrides=dict(spec.overrides), metric_units="cm", recipe=f"ablation:{spec.variant}",
                   encoder_from=spec.encoder_from, freeze_backbone=bool(spec.freeze_backbone),
+                  frozen_bn_stats="updated",  # a frozen encoder's BatchNorm statistics follow the data, as the
+                  # study's published runs trained (docs/results/ablations.md)
                   optim=OptimConfig(lr=spec.lr, warmup_steps=spec.warmup_steps),
                   schedule=LossScheduleConfig(**spec.schedule) if spec.schedule else None)
     if spec.als is not None:
