@@ -68,6 +68,11 @@ ADDED.update({name: (base, {"model.init_args.arch": arch}) for name, base, arch 
     ("synthetic_lstm_small", "synthetic_small", "egobody3m-lstm-small"),
     ("synthetic_epfv1_mnv4s_wide", "synthetic_mnv4s_wide", "epfv1-mnv4s"),
     ("synthetic_lstm_mnv4s_wide", "synthetic_mnv4s_wide", "egobody3m-lstm-mnv4s"))})
+#: EPFv2 ResNet-18 trained as the default's two stages: the MobileNetV4-S recipes with the ResNet-18 backbone.
+ADDED["synthetic_heatmap_r18"] = ("synthetic_heatmap_mnv4s", {"model.init_args.arch": "epfv2-r18"})
+ADDED["synthetic_r18_wide"] = ("synthetic_mnv4s_wide", {
+    "model.init_args.arch": "epfv2-r18",
+    "model.init_args.encoder_from": "runs/synthetic_heatmap_r18/checkpoints/last.ckpt"})
 
 
 def _flat(d, prefix=""):

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 import yaml
 
 from epfv2_zoo.recipes import RECIPES_DIR
@@ -49,7 +50,8 @@ LARGE = {name: ("smoke_data", {**SIZE, "backbone__pretrained": False}, ["--train
          for name in ("egobody3m_dinov3_b_teacher", "egobody3m_dinov3_l_teacher")}
 OWN_TESTS = {"synthetic_heatmap", "heatmap_pretrain_r18", "synthetic_pseudo_label", "synthetic_als_offline_r18",
              "synthetic_heatmap_wide", "synthetic_small_wide", "synthetic_heatmap_mnv4s", "synthetic_mnv4s",
-             "synthetic_mnv4s_wide", "synthetic_epfv1_mnv4s_wide", "synthetic_lstm_mnv4s_wide"}
+             "synthetic_mnv4s_wide", "synthetic_epfv1_mnv4s_wide", "synthetic_lstm_mnv4s_wide",
+             "synthetic_heatmap_r18", "synthetic_r18_wide"}
 
 
 def test_every_recipe_is_covered():
@@ -200,3 +202,28 @@ def test_recipe_fast_dev_run(name, published, tmp_path, request):
 @pytest.mark.parametrize("name", sorted(LARGE))
 def test_large_recipe_fast_dev_run(name, published, tmp_path):
     _run(name, LARGE[name], published, tmp_path)
+
+
+def test_the_r18_recipes_are_the_mnv4s_stages_on_resnet18(tmp_path):
+    """synthetic_heatmap_r18 then synthetic_r18_wide, each one step: the two stages of the default's recipe with the
+    ResNet-18 backbone (its stride-16 layer3), the same input and data, the second from the first's encoder."""
+    from epfv2_zoo.hub.publish import read_checkpoint
+
+    encoder = _heatmap_stage("synthetic_heatmap_r18", tmp_path / "heatmap")
+    assert main(["fit", "--config", str(RECIPES_DIR / "synthetic_r18_wide.yaml"), "--model.init_args.encoder_from",
+                 encoder, "--trainer.default_root_dir", str(tmp_path / "r18"), *TINY_RUN]) == 0
+    r18 = read_checkpoint(tmp_path / "r18" / "checkpoints" / "last.ckpt")
+    assert r18.recipe == "synthetic_r18_wide" and r18.model_config.backbone.name == "resnet18"
+    assert r18.model_config.image_size == (128, 160) and r18.model_config.heads.refine == "kpt"
+    # the backbone's weights stayed the encoder's through the step (frozen); its BatchNorm statistics followed the
+    # data, as the mnv4s stage did (frozen_bn_stats: updated)
+    from epfv2_zoo.models.build import build_epfv2
+    from epfv2_zoo.models.encoder_io import apply_encoder_init
+
+    fresh = build_epfv2(r18.model_config)
+    apply_encoder_init(fresh, encoder)
+    weights = {k: p for k, p in fresh.named_parameters() if k.startswith("backbone.")}
+    assert weights and all(torch.equal(r18.state_dict[k], p) for k, p in weights.items())
+    assert not torch.equal(r18.state_dict["backbone.model.bn1.running_mean"],
+                           fresh.state_dict()["backbone.model.bn1.running_mean"])
+    assert yaml.safe_load(r18.run_config)["model"]["init_args"]["frozen_bn_stats"] == "updated"
