@@ -139,6 +139,7 @@ def test_a_resumed_runs_config_is_published_without_its_resume_point():
     assert yaml.safe_load(out) == {"trainer": {"max_steps": 9000}, "ckpt_path": None}
     assert "resumed from runs/x/checkpoints/epoch=19-step=7600.ckpt" in out
     assert repeatable_run_config("ckpt_path: null\n") == "ckpt_path: null\n"
+    assert repeatable_run_config(out) == out  # a republished folder's config keeps its one comment
 
 
 def test_float16_storage_halves_the_file_and_loads_back_as_float32(checkpoint, tmp_path):

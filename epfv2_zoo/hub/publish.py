@@ -222,7 +222,7 @@ def publish_model(model: nn.Module, rig: Any, out_dir: str | Path, name: str,
     return PublishedFolder(path=out, sha256={f: file_sha256(out / f) for f in files}, config=repo)
 
 
-_RESUMED_FROM = re.compile(r"^ckpt_path: (?!null\s*$)(.+)$", flags=re.M)
+_RESUMED_FROM = re.compile(r"^ckpt_path: (?!null\b)(.+)$", flags=re.M)  # not null (nor a cleared one)
 
 
 def repeatable_run_config(run_config: str) -> str:
