@@ -130,3 +130,16 @@ def test_card_describes_the_network_it_was_built_from(name, family, stream, pose
     cites = [line.split("{")[1].rstrip(",") for line in text.splitlines() if line.startswith("@")]
     assert cites == {"epfv2": ["li2026egoposeformerv2"], "epfv1": ["yang2024egoposeformer", "li2026egoposeformerv2"],
                      "egobody3m": ["zhao2024egobody3m", "li2026egoposeformerv2"]}[name.split("-")[0]]
+
+
+def test_baseline_columns_keep_the_report_order_through_config_json(tmp_path):
+    """config.json is written with sorted keys, so a card rebuilt from it (a republished folder) would list the
+    baselines alphabetically; the card keeps the report's order, a row it does not know last."""
+    rows = {"mean training pose": {"mpjpe": 18.3}, "zeta row": {"mpjpe": 1.0}, "another clip's images": {"mpjpe": 20.1},
+            "blank images": {"mpjpe": 17.6}}
+    _repo(metrics=METRICS, baselines=rows).save(tmp_path / "config.json")
+    repo = RepoConfig.load(tmp_path / "config.json")
+    assert list(repo.metrics.baselines) == sorted(rows)
+    header = next(line for line in C.render_card(repo, num_parameters=5).splitlines() if line.startswith("| Metric"))
+    assert header == ("| Metric | Unit | This model | blank images | another clip's images | mean training pose "
+                      "| zeta row |")

@@ -117,6 +117,10 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
         num_parameters = facts["num_parameters"]
     cfg = repo.model
     lic = repo.license
+    # the known rows in their report order, whatever order config.json (written with sorted keys) gives them
+    order = list(BASELINE_ROWS)
+    baselines = dict(sorted(repo.metrics.baselines.items(),
+                            key=lambda kv: order.index(kv[0]) if kv[0] in order else len(order)))
     license_text = lic.id if lic.id != "other" else f"{lic.name} ({lic.link})"
     ctx = {
         "card_data": card_data(repo, record).to_yaml(),
@@ -146,8 +150,8 @@ def render_card(repo: RepoConfig, record: WeightRecord | None = None, *, repo_id
         "run_config": run_config,
         "metrics": dict(repo.metrics.values),
         "units": {k: metric_unit(k, repo.metrics.units) for k in repo.metrics.values},
-        "baselines": dict(repo.metrics.baselines),
-        "baseline_notes": {k: BASELINE_ROWS.get(k, "") for k in repo.metrics.baselines},
+        "baselines": baselines,
+        "baseline_notes": {k: BASELINE_ROWS.get(k, "") for k in baselines},
         "metrics_dataset": repo.metrics.dataset,
         "metrics_command": repo.metrics.command,
         "reproduce": list(record.reproduce) if record and record.reproduce else [],
