@@ -6,16 +6,17 @@ architecture: egobody3m-lstm-small
 # offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
 repo_id: epfv2-zoo/egobody3m-lstm-small.synth
-revision: 3b98e38891e923f19d61f858d6e4d871b2fece83
+revision: 68b8dd8eff43be1f91f5fc66d232a4e257e45dc9
 files:
-  config.json: 7d36fe2d5269db56aed70bd46dfaca93fbb626c3b514f5a3b862edb73358e247
+  config.json: 3ba67f407ec0432001478ca22f2e0229b1374e09fcfafa72c1223f3890649d86
   model.safetensors: 3c93aa5af4cb2bd4c63e9aa28867515b9290f9d0dcc6b60d2e7b9eb82f62c1ca
   rig.json: 346345a664d97a86cb5d8bb2d903fdc2a319e982df7b880d2b4949e10e519e26
 rig: synthetic_egobody3m
 training_data: 'The built-in synthetic egocentric rig (epfv2_zoo.data.synthetic: procedurally animated capsule bodies
   rendered through the simulated EgoBody3M-like 4-camera monochrome Double Sphere headset, 64x96 px per view) - not
   real data. Two stages, as epfv2-small.synth: the test_resnet image encoder was first trained from random
-  initialisation on 2D joint heatmaps of the synthetic views (recipe synthetic_heatmap, 2000 steps), then frozen
+  initialisation on 2D joint heatmaps of the synthetic views (recipe synthetic_heatmap, 2000 steps), then its
+  weights frozen (its BatchNorm statistics following the new data)
   while the LSTM model (per-view latents and the headset-pose token into a 2-layer LSTM, keypoint output)
   trained on 96 synthetic sequences (recipe synthetic_lstm_small, 1500 steps, 1 CPU core).'
 datasets: []

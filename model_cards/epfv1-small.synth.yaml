@@ -6,16 +6,17 @@ architecture: epfv1-small
 # offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
 repo_id: epfv2-zoo/epfv1-small.synth
-revision: ac42f8a06177fea5acc98991c5403e864979dad7
+revision: 21a04374860d10b07f6c09f36b78f2e5c154f295
 files:
-  config.json: d6547986956d711421166d9950358a96762d08ec60365f0750596d419ce02776
+  config.json: ffe890fa7741e75679f98822c979671c753dee6ff4d2de2d0ae759a3656c95d9
   model.safetensors: 1fd1367793aa585ced17838bbe5d41199a1182b6bf193f4f4bf7d0422ff22d89
   rig.json: 346345a664d97a86cb5d8bb2d903fdc2a319e982df7b880d2b4949e10e519e26
 rig: synthetic_egobody3m
 training_data: 'The built-in synthetic egocentric rig (epfv2_zoo.data.synthetic: procedurally animated capsule bodies
   rendered through the simulated EgoBody3M-like 4-camera monochrome Double Sphere headset, 64x96 px per view) - not
   real data. Two stages, as epfv2-small.synth: the test_resnet image encoder was first trained from random
-  initialisation on 2D joint heatmaps of the synthetic views (recipe synthetic_heatmap, 2000 steps), then frozen
+  initialisation on 2D joint heatmaps of the synthetic views (recipe synthetic_heatmap, 2000 steps), then its
+  weights frozen (its BatchNorm statistics following the new data)
   while EgoPoseFormer v1 (per-joint queries, the MLP proposal and three deformable stereo-attention PRFormer
   layers) trained on 96 synthetic sequences (recipe synthetic_epfv1_small, 1500 steps, 1 CPU core).'
 datasets: []

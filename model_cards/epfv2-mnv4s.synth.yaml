@@ -6,9 +6,9 @@ architecture: epfv2-mnv4s
 # through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
 repo_id: epfv2-zoo/epfv2-mnv4s.synth
-revision: a27230b8035c32b8d7e6c84688e378d947923846
+revision: f18fbc84e1cb8cf50aa9b7b897b3ae1458501b91
 files:
-  config.json: ba84f335bce445ca882b110ac1d682b5e5a323b736aa2a7fd4260f9da3f2eaf8
+  config.json: 966f313fc0b85c6cf63fc103ebad02587a3023b2341a0c49f1441eb3457e224b
   model.safetensors: b704248cbd073399ad491a0d0c822f44868a1454b17b429651339f2b2e500858
   rig.json: b2ad94fc073dc9aad768d3b6e0bd52f3a83c633869268f0b4baf56b129e583e0
 rig: synthetic_egobody3m
@@ -19,7 +19,8 @@ training_data: 'The built-in synthetic egocentric rig (epfv2_zoo.data.synthetic:
   (epfv2_zoo/data/synthetic/motion_layers.py). Two stages, as in the paper, each on one of 2 CPU cores: the
   MobileNetV4-S image encoder was first trained from random initialisation on 2D joint heatmaps of the synthetic views
   of 1024 sequences of the classic activities with limb layers (recipe synthetic_heatmap_mnv4s, 4000 steps, 63
-  minutes), then frozen while the EPFv2 decoder and heads trained on 192 synthetic sequences (recipe
+  minutes), then its weights frozen (its BatchNorm statistics following the new data) while the EPFv2 decoder and
+  heads trained on 192 synthetic sequences (recipe
   synthetic_mnv4s_wide, 9000 steps, 37 minutes, resumed once from its step-7600 checkpoint).'
 datasets: []
 teacher: null

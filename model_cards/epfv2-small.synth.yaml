@@ -6,16 +6,17 @@ architecture: epfv2-small
 # offline through the Hugging Face cache, with the sha256 of every file checked against the lines below.
 status: bundled
 repo_id: epfv2-zoo/epfv2-small.synth
-revision: 74972f35ca378f01498c8777f915113ce161d1cf
+revision: 5a338c2eba1880c77f814a82eb4e88745236b447
 files:
-  config.json: a5fd512e3bfa541033ed18f4b9d980c710a9422effa803628555468a792d5e76
+  config.json: 9092a8cc449837e58a69024653f9554441b258830dfd079e8a408f93b883bd07
   model.safetensors: a4e9a3d19e3f4136bca9886b3d165abcc59dbe2b439489be1f45dd6b793dcded
   rig.json: 346345a664d97a86cb5d8bb2d903fdc2a319e982df7b880d2b4949e10e519e26
 rig: synthetic_egobody3m
 training_data: 'The built-in synthetic egocentric rig (epfv2_zoo.data.synthetic: procedurally animated capsule bodies
   rendered through the simulated EgoBody3M-like 4-camera monochrome Double Sphere headset, 64x96 px per view) - not
   real data. Two stages, as in the paper: the test_resnet image encoder was first trained from random initialisation
-  on 2D joint heatmaps of the synthetic views (recipe synthetic_heatmap, 2000 steps), then frozen while the EPFv2
+  on 2D joint heatmaps of the synthetic views (recipe synthetic_heatmap, 2000 steps), then its weights frozen (its
+  BatchNorm statistics following the new data) while the EPFv2
   decoder and heads trained on 96 synthetic sequences (recipe synthetic_small, 1500 steps, 2 CPU cores).'
 datasets: []
 teacher: null
