@@ -5,7 +5,7 @@ Writes config.json, model.safetensors (the student only), rig.json and the model
 offline); ``--push`` creates the Hub repo and uploads the folder in one commit, then prints the lines to pin in
 ``model_cards/<NAME>.yaml``.
 
-No ``--device``: publishing runs no network (the weights are read on the CPU and written out as they are).
+No ``--device``: publishing runs no network (the weights are read on the CPU and written out, in float32 or --dtype).
 ``--quiet`` leaves out huggingface_hub's upload progress bars (``--push``); the files written are listed all the same.
 The input is a checkpoint file or folder, not weights ``--model`` names: ``--name`` is the weight name it is published
 as.
@@ -21,7 +21,8 @@ from epfv2_zoo.commands.flags import add_quiet
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.epilog = "no --device: publishing runs no network (the weights are read on the CPU and written out as they are)"
+    parser.epilog = ("no --device: publishing runs no network (the weights are read on the CPU and written out, in "
+                     "float32 or --dtype)")
     parser.add_argument("checkpoint", help="Lightning checkpoint written by `epfv2 fit` (.ckpt), or a published repo "
                                            "folder to republish (e.g. with --metrics-file of a new measurement)")
     parser.add_argument("--name", required=True, help="weight name (a record in model_cards/, or your own)")
