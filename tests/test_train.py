@@ -219,3 +219,21 @@ def test_a_size_given_to_the_data_is_refused_with_what_to_set(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "data.init_args.image_size is set ([32, 48])" in err and "model.init_args.overrides.image_size" in err
     assert not (tmp_path / "checkpoints").exists()
+
+
+def test_init_from_a_weight_with_overrides_changes_only_what_the_recipe_states():
+    """Fine-tuning the bundled epfv2-mnv4s.synth onto a 3-camera headset: the recipe names its architecture and the
+    new view count; the weight's own deviations from the registered epfv2-mnv4s (input size, token level, window,
+    head) come with it, the weights carried over."""
+    from epfv2_zoo.hub import get_record, load
+    from epfv2_zoo.train.supervised import EPFv2Supervised
+
+    start = load("epfv2-mnv4s.synth")
+    system = EPFv2Supervised(arch="epfv2-mnv4s", init_from="epfv2-mnv4s.synth", overrides={"num_views": 3})
+    cfg = system.model.cfg
+    assert cfg.num_views == 3 and tuple(cfg.image_size) == get_record("epfv2-mnv4s.synth").input.image_size
+    assert cfg.heads.refine == "kpt" and cfg.decoder.window == 8
+    key = "query.encoder.layers.0.weight"
+    assert torch.equal(system.model.state_dict()[key], start.state_dict()[key])
+    with pytest.raises(ValueError, match="holds architecture 'epfv2-mnv4s', but arch is 'epfv2-r18'"):
+        EPFv2Supervised(arch="epfv2-r18", init_from="epfv2-mnv4s.synth")

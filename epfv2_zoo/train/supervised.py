@@ -25,7 +25,7 @@ from epfv2_zoo.losses import EPFv2LossConfig, epfv2_loss
 from epfv2_zoo.metrics import PoseMetrics
 from epfv2_zoo.metrics.reprojection import ProposalReprojectionError
 from epfv2_zoo.models.build import build_epfv2
-from epfv2_zoo.models.registry import get_config
+from epfv2_zoo.models.registry import apply_overrides, get_config, legacy_size_override
 from epfv2_zoo.train.config import LossScheduleConfig, OptimConfig, PerformanceConfig
 
 Tensor = torch.Tensor
@@ -140,7 +140,8 @@ class EPFv2Supervised(FusedAwareClipping, L.LightningModule):
         arch: registered architecture name (``epfv2_zoo.list_models()``).
         overrides: config overrides in the registry's ``a__b`` form, e.g. ``{"decoder__temporal": false}`` (each
             ablation of the paper is one such switch); type-checked against the config.
-        init_from: start from published weights (name, ``hf-hub:org/repo@rev`` or folder; through ``epfv2_zoo.load``).
+        init_from: start from published weights (name, ``hf-hub:org/repo@rev`` or folder; through ``epfv2_zoo.load``);
+            ``arch`` must be their architecture, and ``overrides`` apply to their own config.
         encoder_from: initialise the backbone from an encoder heatmap pre-training checkpoint (strict load,
             explicit prefix remap; ``epfv2_zoo.models.encoder_io``). Not together with ``init_from`` (ValueError).
         freeze_backbone: keep the image encoder's weights fixed (fine-tuning on little data, a two-stage recipe's
@@ -214,7 +215,14 @@ class EPFv2Supervised(FusedAwareClipping, L.LightningModule):
         from epfv2_zoo.hub import load
         from epfv2_zoo.models.adapt import adapt_to_config
 
-        return adapt_to_config(load(init_from), get_config(arch, **overrides)).train()
+        start = load(init_from)
+        if start.cfg.name != arch:
+            raise ValueError(f"init_from {init_from!r} holds architecture {start.cfg.name!r}, but arch is {arch!r}: "
+                             f"set arch to {start.cfg.name!r}")
+        # The overrides change the weights' own config, which may differ from the registered one (a weight record's
+        # overrides: epfv2-mnv4s.synth's input size, token level, window and head), so a fine-tuning recipe states
+        # only what it changes (e.g. num_views).
+        return adapt_to_config(start, apply_overrides(start.cfg, legacy_size_override(overrides))).train()
 
     @property
     def image_size(self) -> tuple[int, int]:
