@@ -14,9 +14,6 @@ import torch
 from epfv2_zoo.models.config import EPFv2Config
 from epfv2_zoo.models.registry import create_model, get_config
 
-WEIGHTS = Path(__file__).parents[1] / "epfv2_zoo" / "weights"
-
-
 def _vit_grid(model) -> tuple[int, int]:
     return tuple(model.backbone.model.patch_embed.grid_size)
 
@@ -47,22 +44,24 @@ def test_the_deprecated_override_sets_the_one_size():
         get_config("epfv2-tiny", image_size=(32, 48), backbone__image_size=(64, 80))
 
 
-def _model_json(folder: str) -> dict:
-    return json.loads((WEIGHTS / folder / "config.json").read_text())["model"]
+#: config.json files of bundled folders as an earlier version wrote them, before the size was stated once (their
+#: backbone section repeats it); the folders have since been republished in the current form.
+OLDER_DIR = Path(__file__).parent / "fixtures" / "older_config_json"
+OLDER = sorted(p.name for p in OLDER_DIR.glob("*.json"))
 
 
-#: The bundled folders written before the size was stated once (their backbone section repeats it).
-OLDER = sorted(p.name for p in WEIGHTS.iterdir() if (p / "config.json").is_file()
-               and "image_size" in _model_json(p.name)["backbone"])
+def _model_json(name: str) -> dict:
+    return json.loads((OLDER_DIR / name).read_text())["model"]
 
 
-def test_the_older_bundled_folders_are_still_there():
-    assert {"epfv2-small.synth", "epfv1-small.synth", "egobody3m-lstm-small.synth"} <= set(OLDER)
+def test_the_older_files_are_in_the_older_form():
+    assert OLDER == ["egobody3m-lstm-small.synth.json", "epfv1-small.synth.json", "epfv2-small.synth.json"]
+    assert all("image_size" in _model_json(name)["backbone"] for name in OLDER)
 
 
-@pytest.mark.parametrize("folder", OLDER)
-def test_published_config_json_with_the_older_key_loads(folder):
-    data = _model_json(folder)
+@pytest.mark.parametrize("name", OLDER)
+def test_published_config_json_with_the_older_key_loads(name):
+    data = _model_json(name)
     assert data["backbone"]["image_size"] == data["image_size"]  # written before the size was stated once
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a published file loads quietly
