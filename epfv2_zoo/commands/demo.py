@@ -13,9 +13,10 @@
    sequence, ``demo.rrd`` (a Rerun recording of it, when rerun-sdk is installed) and ``report.json``.
 
 ``--train`` (opt-in) first trains a paper-sized model (``--model``, default ``epfv2-r18``) with its synthetic recipe
-for a bounded time, publishes it into the local Hugging Face cache and loads it back by name. On a CPU that shows the
-training and publishing pipeline, not a useful model: a few minutes give the ResNet-18 fewer than a hundred
-optimiser steps, and it stays near the mean-pose baseline (the command says so before it starts).
+for a bounded time, publishes it as ``<model>.demo`` into ``<out>/published`` and loads it back from there (a weight
+of the zoo's name, trained or planned, is never shadowed). On a CPU that shows the training and publishing pipeline,
+not a useful model: a few minutes give the ResNet-18 fewer than a hundred optimiser steps, and it stays near the
+mean-pose baseline (the command says so before it starts).
 
 ``--device`` (:mod:`epfv2_zoo.commands.device`) is where the model streams; ``--quiet`` leaves out the ``[demo]``
 status lines and keeps the results.
@@ -57,11 +58,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_quiet(parser, help="no [demo] status lines, only the results")
 
 
-def _train_and_publish(name: str, minutes: float, steps: int, out: Path, say=print) -> None:
-    """Train ``name`` with its synthetic recipe, publish it and install it in the local HF cache; ``say`` prints the
-    status lines."""
+def _train_and_publish(name: str, minutes: float, steps: int, out: Path, say=print) -> Path:
+    """Train the architecture ``name`` with its synthetic recipe and publish it as ``<name>.demo``; returns the repo
+    folder (``say`` prints the status lines)."""
     from epfv2_zoo.cli import main as cli_main
-    from epfv2_zoo.hub import get_record, install_to_cache, publish_checkpoint
+    from epfv2_zoo.hub import get_record, publish_checkpoint
 
     if name not in TRAIN_RECIPES:
         raise ValueError(f"--train trains one of {sorted(TRAIN_RECIPES)}, not {name!r}; the bundled "
@@ -85,12 +86,11 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path, say=pri
         if not found:
             raise RuntimeError(f"training wrote no checkpoint under {root}")
         ckpt = found[-1]
-    record = get_record(name)
-    folder = publish_checkpoint(ckpt, out / "published" / record.name, record.name, repo_id=record.repo_id,
-                                training_data=record.training_data)
-    commit = install_to_cache(folder.path, record.repo_id)
-    say(f"[demo] published {name} to {folder.path} and installed it in the local Hugging Face cache as "
-          f"{record.repo_id}@{commit[:12]}")
+    demo_name = f"{name}.demo"  # not the record's name: its weights (bundled, or planned) are other ones
+    folder = publish_checkpoint(ckpt, out / "published" / demo_name, demo_name, repo_id=f"local/{demo_name}",
+                                training_data=get_record(name).training_data)
+    say(f"[demo] published {demo_name} to {folder.path}; loading it from there")
+    return folder.path
 
 
 def _held_out_sequences(model, count: int):
@@ -143,12 +143,12 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     name = args.model or (DEFAULT_TRAIN if args.train else DEFAULT_WEIGHTS)
-    if args.train:
-        _train_and_publish(name, args.train_minutes, args.train_steps, out, say)
-    model = load(name, map_location=device)
+    model = load(_train_and_publish(name, args.train_minutes, args.train_steps, out, say) if args.train else name,
+                 map_location=device)
     info = model.hub_info
-    say(f"[demo] loaded {name} ({info.source}, {info.repo_id}@{(info.commit or '')[:12]}, sha256 "
-          f"{'verified' if info.verified else 'not pinned'}) on {device}")
+    where = f"{info.repo_id}@{(info.commit or '')[:12]}" if info.repo_id else str(info.folder)
+    say(f"[demo] loaded {info.name} ({info.source}, {where}, sha256 {'verified' if info.verified else 'not pinned'}) "
+        f"on {device}")
     data_cfg, seqs = _held_out_sequences(model, args.sequences)
     on_device = [seq.to(device) for seq in seqs]  # the metrics compare predictions and labels where they are
     seconds: list[float] = []
