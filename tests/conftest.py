@@ -95,8 +95,8 @@ def _write_checkpoint(path: Path, model, rig, metrics=None, teacher=None, recipe
 
 
 def _facts(name, repo_id, status="published", revision=None, files=None) -> dict:
-    """A facts-file mapping for an epfv2-tiny weight (the epfv2-r18 record's texts)."""
-    base = R.read_facts_file(R.PLANNED_DIR / "epfv2-r18.synth.yaml")
+    """A facts-file mapping for an epfv2-tiny weight (the planned epfv2-r50 record's texts)."""
+    base = R.read_facts_file(R.PLANNED_DIR / "epfv2-r50.synth.yaml")
     data = {k: getattr(base, k) for k in R._FACT_KEYS}
     data.update(name=name, architecture="epfv2-tiny", repo_id=repo_id, status=status, revision=revision,
                 files=files or {f: None for f in R.REPO_FILES}, datasets=[], rig="example_two_camera_headset",

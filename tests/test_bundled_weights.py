@@ -30,8 +30,12 @@ from epfv2_zoo.hub.repo_config import RepoConfig
 NAME = "epfv2-small.synth"
 #: The paper's deployment model at a CPU size (4 x 128 x 160), trained in the world that needs the images.
 MNV4S = "epfv2-mnv4s.synth"
-#: Every weight that ships inside the package: the small model, the two Table 1 baselines at its size, and MNV4S.
-BUNDLED = (NAME, "epfv1-small.synth", "egobody3m-lstm-small.synth", MNV4S)
+#: The paper's benchmarking model, trained as MNV4S (its recipes with the ResNet-18 backbone), stored as float16.
+R18 = "epfv2-r18.synth"
+#: The paper-sized architectures, shipped on the issue's goals (image reliance, held-out motion kinds).
+GOALS = (MNV4S, R18)
+#: Every weight that ships inside the package: the small model, the two Table 1 baselines at its size, MNV4S and R18.
+BUNDLED = (NAME, "epfv1-small.synth", "egobody3m-lstm-small.synth", MNV4S, R18)
 TOLERANCE = 0.05
 
 
@@ -61,7 +65,8 @@ def test_bundled_folder_matches_its_record_and_is_small(name):
     assert record.status == "bundled" and folder == WEIGHTS_DIR / name
     assert folder_commit(folder) == record.revision
     assert {f: file_sha256(folder / f) for f in record.files} == record.files
-    assert sum(p.stat().st_size for p in folder.iterdir()) < 6 * 2**20  # a few MB at most (float32)
+    # a few MB at most: float32, or float16 where float32 would be more (ResNet-18's 3.7 M parameters)
+    assert sum(p.stat().st_size for p in folder.iterdir()) < 8 * 2**20
     repo = RepoConfig.load(folder / "config.json")
     assert repo.architecture == record.architecture
     assert repo.metrics.values == record.metrics and repo.metrics.command == record.metrics_command
@@ -138,12 +143,13 @@ def test_the_card_numbers_are_measured_again_from_the_bundled_weights(empty_cach
         assert measured.values["mpjpe"] < 0.6 * measured.baselines["mean training pose"]["mpjpe"]
 
 
-def test_the_mnv4s_weights_meet_the_image_reliance_goals_their_card_states(empty_cache):
-    """The goals epfv2-mnv4s.synth was shipped on, re-measured from the bundled weights: MPJPE at most 0.45 of the
-    mean pose, blank images at least 1.3x (wrists 1.5x), and on the held-out motion kinds (crawling and jumping, never
-    in training) at most 1.5x its test-split MPJPE, the number its card's limitations state."""
-    model = load(MNV4S)
-    card = (WEIGHTS_DIR / MNV4S / "README.md").read_text()
+@pytest.mark.parametrize("name", GOALS)
+def test_the_paper_sized_weights_meet_the_image_reliance_goals_their_card_states(empty_cache, name):
+    """The goals each was shipped on, re-measured from the bundled weights: MPJPE at most 0.45 of the mean pose, blank
+    images at least 1.3x (wrists 1.5x), and on the held-out motion kinds (crawling and jumping, never in training) at
+    most 1.5x its test-split MPJPE, the number its card's limitations state."""
+    model = load(name)
+    card = (WEIGHTS_DIR / name / "README.md").read_text()
     repo = model.hub_info.config
     test_cfg, batch_size = synthetic_config_of_recipe(repo.training.recipe)
     test = repo.metrics
@@ -156,7 +162,7 @@ def test_the_mnv4s_weights_meet_the_image_reliance_goals_their_card_states(empty
     ratio = held_out.values["mpjpe"] / test.values["mpjpe"]
     assert ratio <= 1.5
     stated = f"its MPJPE is {held_out.values['mpjpe']:.2f} cm, {ratio:.2f}x its test split's"
-    assert stated in " ".join(get_record(MNV4S).limitations.split()) and "held_out" in card
+    assert stated in " ".join(get_record(name).limitations.split()) and "held_out" in card
 
 
 def test_demo_and_track_run_the_weights_that_meet_the_goals():
@@ -167,19 +173,31 @@ def test_demo_and_track_run_the_weights_that_meet_the_goals():
     assert build_parser("track").parse_args(["track", "rec", "--rig", "rig.json"]).model == MNV4S
 
 
-def test_a_weight_with_overrides_is_its_architecture_with_them(empty_cache):
-    """epfv2-mnv4s.synth is the registered (paper-size) epfv2-mnv4s with its record's overrides: the card lists them,
+@pytest.mark.parametrize("name", GOALS)
+def test_a_weight_with_overrides_is_its_architecture_with_them(empty_cache, name):
+    """The paper-sized weights are their registered architecture with their record's overrides: the card lists them,
     ``create_model`` with them builds a network its weights load into, strictly."""
     from epfv2_zoo import create_model
     from epfv2_zoo.hub.repo_config import config_changes
 
-    record, model = get_record(MNV4S), load(MNV4S)
-    assert config_changes(model.cfg, "epfv2-mnv4s") == record.overrides
+    record, model = get_record(name), load(name)
+    assert config_changes(model.cfg, record.architecture) == record.overrides
     assert record.input.image_size == (128, 160) == tuple(model.cfg.image_size)
-    rebuilt = create_model("epfv2-mnv4s", **record.overrides)
+    rebuilt = create_model(record.architecture, **record.overrides)
     rebuilt.load_state_dict(model.state_dict(), strict=True)
-    card = (WEIGHTS_DIR / MNV4S / "README.md").read_text()
+    card = (WEIGHTS_DIR / name / "README.md").read_text()
     assert all(f"`{key}=" in card for key in record.overrides)
+
+
+def test_the_resnet18_weights_are_stored_as_float16_and_load_as_float32(empty_cache):
+    from safetensors import safe_open
+
+    with safe_open(str(WEIGHTS_DIR / R18 / "model.safetensors"), "pt") as f:
+        stored = {f.get_slice(k).get_dtype() for k in f.keys()}
+    assert "F16" in stored and "F32" not in stored
+    assert RepoConfig.load(WEIGHTS_DIR / R18 / "config.json").weights_dtype == "float16"
+    assert "float16 (half the size of float32)" in (WEIGHTS_DIR / R18 / "README.md").read_text()
+    assert {p.dtype for p in load(R18).parameters()} == {torch.float32}
 
 
 def test_evaluate_command_writes_the_publishable_metrics_file(empty_cache, tmp_path, capsys):

@@ -162,8 +162,8 @@ def test_unpublished_record_loads_a_local_install_or_says_not_trained(hub, recor
 
 
 def test_real_record_not_yet_trained(tmp_path):
-    with pytest.raises(NotYetTrainedError, match="'epfv2-r18.synth' is not yet trained.*a planned weight"):
-        load("epfv2-r18", cache_dir=tmp_path)  # the bare architecture: its default tag
+    with pytest.raises(NotYetTrainedError, match="'epfv2-r50.synth' is not yet trained.*a planned weight"):
+        load("epfv2-r50", cache_dir=tmp_path)  # the bare architecture: its default tag
     with pytest.raises(NotYetTrainedError, match="'epfv2-tiny' has no weights.*create_model\\('epfv2-tiny'\\)"):
         load("epfv2-tiny", cache_dir=tmp_path)  # neither trained nor planned
 
@@ -283,19 +283,19 @@ def test_checkpoint_errors(hub, tmp_path, write_checkpoint):
     torch.save(data, ckpt)
     with pytest.raises(WeightsMismatchError, match="shape mismatches"):
         publish_checkpoint(ckpt, tmp_path / "o", "x", training_data="t")
-    with pytest.raises(RepoFormatError, match="record 'epfv2-r18.synth' is architecture 'epfv2-r18'.*'epfv2-tiny'"):
-        publish_checkpoint(write_checkpoint(tmp_path / "e.ckpt", model, rig), tmp_path / "o", "epfv2-r18.synth")
+    with pytest.raises(RepoFormatError, match="record 'epfv2-r50.synth' is architecture 'epfv2-r50'.*'epfv2-tiny'"):
+        publish_checkpoint(write_checkpoint(tmp_path / "e.ckpt", model, rig), tmp_path / "o", "epfv2-r50.synth")
 
 
-def test_epfv2_r18_by_name_from_a_local_install(tmp_path):
-    """The planned weight: a (random-weight) epfv2-r18.synth published and installed locally loads as
-    load("epfv2-r18") (what `epfv2 demo --train` does)."""
+def test_a_planned_weight_by_name_from_a_local_install(tmp_path):
+    """A planned weight: a (random-weight) epfv1-r18.synth published and installed locally loads as
+    load("epfv1-r18")."""
     rigs = pytest.importorskip("epfv2_zoo.data.synthetic.rigs")
-    model = create_model("epfv2-r18").eval()
-    folder = publish_model(model, rigs.default_rig((256, 320)), tmp_path / "r18", "epfv2-r18.synth")
+    model = create_model("epfv1-r18").eval()
+    folder = publish_model(model, rigs.default_rig((256, 320)), tmp_path / "r18", "epfv1-r18.synth")
     assert "trained locally; not published on the Hub" in (folder.path / "README.md").read_text()
-    commit = install_to_cache(folder.path, R.get_record("epfv2-r18").repo_id, cache_dir=tmp_path / "cache")
-    loaded = load("epfv2-r18", cache_dir=tmp_path / "cache")
+    commit = install_to_cache(folder.path, R.get_record("epfv1-r18").repo_id, cache_dir=tmp_path / "cache")
+    loaded = load("epfv1-r18", cache_dir=tmp_path / "cache")
     assert (loaded.hub_info.source, loaded.hub_info.commit) == ("cache", commit)
     assert loaded.default_rig.name == "synthetic_egobody3m"
     for name, p in model.state_dict().items():

@@ -30,7 +30,8 @@ def _offline_empty_cache(tmp_path, monkeypatch):
 
 
 def test_weights_are_named_arch_dot_tag():
-    assert WEIGHTS == ["egobody3m-lstm-small.synth", "epfv1-small.synth", "epfv2-mnv4s.synth", "epfv2-small.synth"]
+    assert WEIGHTS == ["egobody3m-lstm-small.synth", "epfv1-small.synth", "epfv2-mnv4s.synth", "epfv2-r18.synth",
+                       "epfv2-small.synth"]
     for name in WEIGHTS + list_planned():
         arch, _, tag = name.rpartition(".")
         assert arch in epfv2_zoo.list_models() and tag and get_record(name).architecture == arch
@@ -39,7 +40,8 @@ def test_weights_are_named_arch_dot_tag():
 def test_list_models_takes_a_wildcard_as_timm_does():
     assert epfv2_zoo.list_models("*r18*") == ["egobody3m-lstm-r18", "epfv1-r18", "epfv2-r18", "epfv2-r18-sf"]
     assert epfv2_zoo.list_models("epfv2-small*", pretrained=True) == ["epfv2-small.synth"]
-    assert epfv2_zoo.list_models("*r18*", pretrained=True) == []  # planned weights are not listed as loadable
+    # planned weights (epfv2-r18.als, epfv1-r18.synth, ...) are not listed as loadable
+    assert epfv2_zoo.list_models("*r18*", pretrained=True) == ["epfv2-r18.synth"]
     assert epfv2_zoo.list_models(filter="") == epfv2_zoo.list_models()
     with pytest.raises(TypeError, match="pretrained=True"):
         epfv2_zoo.list_models(True)
@@ -68,8 +70,8 @@ def test_create_model_without_pretrained_builds_the_architecture_of_a_weight_nam
 
 
 def test_a_bare_architecture_without_weights_says_not_yet_trained():
-    with pytest.raises(NotYetTrainedError, match="'epfv2-r18.synth' is not yet trained"):
-        epfv2_zoo.create_model("epfv2-r18", pretrained=True)
+    with pytest.raises(NotYetTrainedError, match="'epfv2-r50.synth' is not yet trained"):
+        epfv2_zoo.create_model("epfv2-r50", pretrained=True)
     with pytest.raises(NotYetTrainedError, match="'epfv2-tiny' has no weights"):
         epfv2_zoo.load("epfv2-tiny")
 

@@ -13,13 +13,14 @@ from epfv2_zoo.models.registry import get_config, list_models
 
 #: Planned weights (not trained anywhere: no record), and the weights that ship inside the package (records).
 UNTRAINED_NAMES = ["egobody3m-lstm-r18.synth", "epfv1-r18.synth", "epfv2-dinov3-b.synth", "epfv2-mnv4s.als",
-                   "epfv2-r18-sf.ego4view", "epfv2-r18.als", "epfv2-r18.synth", "epfv2-r50.synth"]
-BUNDLED_NAMES = ["egobody3m-lstm-small.synth", "epfv1-small.synth", "epfv2-mnv4s.synth", "epfv2-small.synth"]
+                   "epfv2-r18-sf.ego4view", "epfv2-r18.als", "epfv2-r50.synth"]
+BUNDLED_NAMES = ["egobody3m-lstm-small.synth", "epfv1-small.synth", "epfv2-mnv4s.synth", "epfv2-r18.synth",
+                 "epfv2-small.synth"]
 DINOV3_DERIVED = {"epfv2-dinov3-b.synth", "epfv2-r18.als", "epfv2-mnv4s.als"}
 
 
 def _facts(**changes):
-    base = R.read_facts_file(R.PLANNED_DIR / "epfv2-r18.synth.yaml")
+    base = R.read_facts_file(R.PLANNED_DIR / "epfv2-r50.synth.yaml")
     data = {k: getattr(base, k) for k in R._FACT_KEYS}
     data["datasets"] = list(data["datasets"])
     data.update(changes)
@@ -85,10 +86,10 @@ def test_dinov3_backbone_license_agrees_with_timm():
     ({"metrics": {"mpjpe": 4.0}}, "not yet trained"),
     ({"status": "local-only", "metrics": {"mpjpe": 4.0}}, "metrics_command"),
     ({"license": "other"}, "license_name"),
-    ({"name": "epfv2-r18-synth"}, "named '<architecture>.<tag>'"),
-    ({"name": "epfv2-r50.synth"}, "named '<architecture>.<tag>'"),
-    ({"name": "epfv2-r18.Synth-2"}, "named '<architecture>.<tag>'"),
-    ({"overrides": {"decoder__colour": 3}}, "overrides .* do not apply to 'epfv2-r18'.*unknown config field"),
+    ({"name": "epfv2-r50-synth"}, "named '<architecture>.<tag>'"),
+    ({"name": "epfv2-r18.synth"}, "named '<architecture>.<tag>'"),
+    ({"name": "epfv2-r50.Synth-2"}, "named '<architecture>.<tag>'"),
+    ({"overrides": {"decoder__colour": 3}}, "overrides .* do not apply to 'epfv2-r50'.*unknown config field"),
     ({"overrides": ["image_size"]}, "'overrides' must be a mapping"),
 ])
 def test_strict_schema(changes, message):
@@ -98,7 +99,7 @@ def test_strict_schema(changes, message):
 
 def test_overrides_give_the_weights_config_and_input_contract():
     rec = R.record_from_dict(_facts(overrides={"image_size": [128, 160], "decoder__window": 8}), "facts")
-    assert rec.config == get_config("epfv2-r18", image_size=(128, 160), decoder__window=8)
+    assert rec.config == get_config("epfv2-r50", image_size=(128, 160), decoder__window=8)
     assert rec.input.image_size == (128, 160) and R.record_from_dict(_facts(), "facts").input.image_size == (256, 320)
 
 
@@ -116,13 +117,13 @@ def test_published_record_needs_every_hash():
 
 
 def test_records_env_adds_and_overrides(tmp_path, monkeypatch):
-    extra = _facts(name="epfv2-r18.mine", repo_id="me/my-weights", status="local-only")
-    (tmp_path / "epfv2-r18.mine.yaml").write_text(yaml.safe_dump(extra))
+    extra = _facts(name="epfv2-r50.mine", repo_id="me/my-weights", status="local-only")
+    (tmp_path / "epfv2-r50.mine.yaml").write_text(yaml.safe_dump(extra))
     override = _facts(summary="overridden")
-    (tmp_path / "epfv2-r18.synth.yaml").write_text(yaml.safe_dump(override))
+    (tmp_path / "epfv2-r50.synth.yaml").write_text(yaml.safe_dump(override))
     monkeypatch.setenv(R.RECORDS_ENV, str(tmp_path))
-    assert "epfv2-r18.mine" in R.list_weights() and R.get_record("epfv2-r18.synth").summary == "overridden"
-    assert "epfv2-r18.synth" in R.list_planned()  # sorted by status: a planned file stays planned
+    assert "epfv2-r50.mine" in R.list_weights() and R.get_record("epfv2-r50.synth").summary == "overridden"
+    assert "epfv2-r50.synth" in R.list_planned()  # sorted by status: a planned file stays planned
     (tmp_path / "wrong-name.yaml").write_text(yaml.safe_dump(extra))
     with pytest.raises(RepoFormatError, match="file is named"):
         R.load_records()
@@ -138,7 +139,7 @@ def test_a_facts_file_in_the_wrong_folder_is_refused(tmp_path, monkeypatch):
 
     cards = tmp_path / "model_cards"
     shutil.copytree(R.MODEL_CARDS_DIR, cards)
-    shutil.move(cards / "planned" / "epfv2-r18.synth.yaml", cards / "epfv2-r18.synth.yaml")
+    shutil.move(cards / "planned" / "epfv2-r50.synth.yaml", cards / "epfv2-r50.synth.yaml")
     monkeypatch.setattr(R, "MODEL_CARDS_DIR", cards)
     monkeypatch.setattr(R, "PLANNED_DIR", cards / "planned")
     with pytest.raises(RepoFormatError, match="status 'not yet trained' belongs in .*planned"):

@@ -39,7 +39,9 @@ FAST_DEV_RUN = {
     "synthetic_finetune_headset_b_small": ("smoke_data", {"num_views": 3},  # from the bundled epfv2-small-synth
                                            ["--data.init_args.train_split", "headset_b_train",
                                             "--data.init_args.val_split", "headset_b_test"]),
-    "finetune_new_headset": ("smoke_data", {**SIZE, "num_views": 4}, ["INIT", "--trainer.precision", "32-true"]),
+    "finetune_new_headset": ("smoke_data", {"num_views": 3},  # from the bundled epfv2-r18 (its 128x160, kpt head)
+                             ["--data.init_args.train_split", "headset_b_train",
+                              "--data.init_args.val_split", "headset_b_test", "--trainer.precision", "32-true"]),
     "egobody3m_epfv1_r18": ("smoke_data", SIZE, ["--trainer.precision", "32-true"]),
     "egobody3m_lstm_r18": ("smoke_data", SIZE, ["--trainer.precision", "32-true"]),
     "synthetic_epfv1_small": ("smoke_data", {}, ["ENCODER"]),
