@@ -154,7 +154,8 @@ def test_hash_mismatch(hub, records_env):
 
 def test_unpublished_record_loads_a_local_install_or_says_not_trained(hub, records_env, tmp_path):
     cache = tmp_path / "cache"
-    with pytest.raises(NotYetTrainedError, match="not yet trained: no weights for it exist anywhere.*epfv2 demo"):
+    with pytest.raises(NotYetTrainedError,
+                       match="not yet trained: no weights for it exist anywhere.*epfv2 publish CHECKPOINT.*--install"):
         load("epfv2-tiny.untrained", cache_dir=cache)
     install_to_cache(hub["folder"], "local-test/untrained", cache_dir=cache)
     model = load("epfv2-tiny.untrained", cache_dir=cache)
@@ -178,7 +179,7 @@ def test_unknown_name(tmp_path):
 def test_nothing_cached_offline(tmp_path):
     with pytest.raises(HubUnreachableError) as e:
         load("hf-hub:nobody/nothing", cache_dir=tmp_path)
-    for hint in ("HF_ENDPOINT", "hf download", "local folder", "epfv2 demo"):
+    for hint in ("HF_ENDPOINT", "hf download", "local folder", "epfv2 publish"):
         assert hint in str(e.value)
 
 

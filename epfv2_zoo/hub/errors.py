@@ -11,7 +11,7 @@ OFFLINE_HELP = (
     "Ways forward: set HF_ENDPOINT to a reachable mirror of the Hub (e.g. a self-hosted one); or pre-populate the "
     "cache on a connected machine with `hf download <repo_id> --revision <rev>` and copy the cache "
     "(HF_HUB_CACHE) here; or pass a local folder in the repo layout (config.json, model.safetensors, rig.json) to "
-    "`epfv2_zoo.load`; or train and publish a model locally (`epfv2 demo --train`). The bundled weights "
+    "`epfv2_zoo.load`; or train one (`epfv2 fit`) and publish it into a folder (`epfv2 publish`). The bundled weights "
     "(`epfv2_zoo.list_models(pretrained=True)`) need none of this."
 )
 

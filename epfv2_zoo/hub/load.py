@@ -7,8 +7,8 @@
   ``bundled`` record's folder ships inside the package and is read from there (offline, no training; nothing is
   written to the Hugging Face cache). A ``published`` record: its Hub repo at its pinned revision, through the cache.
   Either way each file's sha256 is checked against the record. A planned weight or a local-only record has no pinned
-  revision: ``load`` then reads the repo's ``main`` from the local Hugging Face cache only (where ``epfv2 demo
-  --train`` / ``epfv2 publish --install`` put locally trained weights) and says so when it is not there;
+  revision: ``load`` then reads the repo's ``main`` from the local Hugging Face cache only (where ``epfv2 publish
+  --install`` puts locally trained weights) and says so when it is not there;
 * ``"hf-hub:org/repo"`` or ``"hf-hub:org/repo@revision"`` (a branch, tag or commit; default ``main``);
 * a local folder in the repo layout (``config.json``, ``model.safetensors``, ``rig.json``; see
   :mod:`epfv2_zoo.hub.repo_config`).
@@ -173,7 +173,7 @@ def _not_available_message(record: WeightRecord, rev: str, cache_dir: Any) -> st
         head = f"{record.name!r} is a local-only model (never pushed to the Hub)"
     return (f"{head}, and no local install of {record.repo_id}@{rev} is in the cache ({where}). Train it with its "
             "recipe (`epfv2 fit --config ...`) and publish it locally with `epfv2 publish CHECKPOINT --name "
-            f"{record.name} --repo-id {record.repo_id} --install`, or run `epfv2 demo --train`. Available now: the "
+            f"{record.name} --repo-id {record.repo_id} --install`. Available now: the "
             f"weights {list_weights(loadable=True)} (`epfv2_zoo.load(NAME)`), and "
             f"`epfv2_zoo.create_model({record.architecture!r})` (random weights).")
 

@@ -5,8 +5,8 @@
   ``{"model_config", "rig", "metrics", "recipe"}``); the ``model.`` prefix is stripped explicitly, any
   ``teacher.`` keys are dropped (an ALS teacher never ships with its student), any other prefix is an error.
 * :func:`publish_model` writes ``config.json``, ``model.safetensors``, ``rig.json`` and ``README.md`` (the card,
-  checked after rendering) for an in-memory model (``epfv2 demo`` uses it); :func:`publish_checkpoint` does the
-  same from a checkpoint file.
+  checked after rendering) for an in-memory model; :func:`publish_checkpoint` does the same from a checkpoint file
+  (``epfv2 demo --train`` uses it).
 * :func:`push_folder` creates the Hub repo (``exist_ok``) and uploads the folder in ONE commit
   (``HfApi.create_commit``), returning the commit sha to pin in the weight record (:func:`record_update`).
 * :func:`epfv2_zoo.hub.local_repo.install_to_cache` makes the folder loadable offline by its repo id.

@@ -13,10 +13,10 @@ ship one, move its file up to ``model_cards/`` and fill in its status, revision 
 the lines). A facts file is read strictly (unknown or missing keys raise
 :class:`~epfv2_zoo.hub.errors.RepoFormatError`). Schema::
 
-    name: epfv2-r18.synth           # arch.tag: the weight name users pass to epfv2_zoo.load / create_model
-    architecture: epfv2-r18         # registered architecture (epfv2_zoo.list_models()); the name's part before the dot
+    name: epfv2-r50.synth           # arch.tag: the weight name users pass to epfv2_zoo.load / create_model
+    architecture: epfv2-r50         # registered architecture (epfv2_zoo.list_models()); the name's part before the dot
     status: not yet trained         # bundled | published | local-only (model_cards/) | not yet trained (planned/)
-    repo_id: epfv2-zoo/epfv2-r18.synth  # Hugging Face Hub repo
+    repo_id: epfv2-zoo/epfv2-r50.synth  # Hugging Face Hub repo
     revision: null                  # pinned commit sha (40 hex); null = never pushed
     files:                          # sha256 of each repo file at `revision`; null = unknown (never pushed)
       config.json: null
@@ -42,11 +42,11 @@ the lines). A facts file is read strictly (unknown or missing keys raise
 
 Statuses: ``bundled`` (the repo folder ships inside the package, ``epfv2_zoo/weights/<name>/``, and
 :func:`epfv2_zoo.load` reads it from there with the sha256 of every file checked; ``revision`` identifies the folder's
-content, the commit :func:`epfv2_zoo.hub.local_repo.folder_commit` gives it, and is written nowhere), ``published`` (on the Hub at a pinned
-revision with sha256 of every file), ``local-only`` (a model
-installed into this machine's Hugging Face cache, e.g. by ``epfv2 demo``; no pinned revision), ``not yet trained``
-(a planned weight: none exist anywhere; :func:`epfv2_zoo.load` still finds a local install of the repo id in the
-cache, where ``epfv2 demo --train`` puts one).
+content, the commit :func:`epfv2_zoo.hub.local_repo.folder_commit` gives it, and is written nowhere), ``published``
+(on the Hub at a pinned revision with sha256 of every file), ``local-only`` (a model installed into this machine's
+Hugging Face cache by ``epfv2 publish --install``; no pinned revision), ``not yet trained`` (a planned weight: none
+exist anywhere; :func:`epfv2_zoo.load` still finds a local install of the repo id in the cache, where ``epfv2
+publish --install`` puts one).
 
 The input contract (views, channels, image size, normalisation) is *derived* from the architecture's registered
 config with the record's ``overrides`` and from the backbone record, not copied into the facts file; a card's
