@@ -173,6 +173,24 @@ def test_demo_and_track_run_the_weights_that_meet_the_goals():
     assert build_parser("track").parse_args(["track", "rec", "--rig", "rig.json"]).model == MNV4S
 
 
+@pytest.mark.slow
+def test_demo_train_publishes_its_own_name_and_leaves_the_bundled_weights_in_place(empty_cache, tmp_path):
+    """`epfv2 demo --train` (one step) publishes `epfv2-r18.demo` into its output folder and streams that model; the
+    name `epfv2-r18` still loads the bundled, pinned weights, and nothing is written to the Hugging Face cache."""
+    from epfv2_zoo.cli import main
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--train", "--train-steps", "1", "--sequences", "1", "--gif-frames", "2", "--quiet",
+                 "--out", str(out)]) == 0
+    published = out / "published" / "epfv2-r18.demo"
+    assert RepoConfig.load(published / "config.json").name == "epfv2-r18.demo"
+    report = json.loads((out / "report.json").read_text())
+    assert report["model"] == "epfv2-r18" and report["sequences"] == 1
+    bundled = load("epfv2-r18").hub_info
+    assert (bundled.name, bundled.source, bundled.verified) == (R18, "bundled", True)
+    assert not empty_cache.exists() or not any(empty_cache.iterdir())
+
+
 @pytest.mark.parametrize("name", GOALS)
 def test_a_weight_with_overrides_is_its_architecture_with_them(empty_cache, name):
     """The paper-sized weights are their registered architecture with their record's overrides: the card lists them,
