@@ -183,7 +183,8 @@ def test_demo_train_publishes_its_own_name_and_leaves_the_bundled_weights_in_pla
     assert main(["demo", "--train", "--train-steps", "1", "--sequences", "1", "--gif-frames", "2", "--quiet",
                  "--out", str(out)]) == 0
     published = out / "published" / "epfv2-r18.demo"
-    assert RepoConfig.load(published / "config.json").name == "epfv2-r18.demo"
+    repo = RepoConfig.load(published / "config.json")
+    assert repo.name == "epfv2-r18.demo" and "by `epfv2 demo --train`" in repo.training.data
     report = json.loads((out / "report.json").read_text())
     assert report["model"] == "epfv2-r18" and report["sequences"] == 1
     bundled = load("epfv2-r18").hub_info

@@ -62,7 +62,7 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path, say=pri
     """Train the architecture ``name`` with its synthetic recipe and publish it as ``<name>.demo``; returns the repo
     folder (``say`` prints the status lines)."""
     from epfv2_zoo.cli import main as cli_main
-    from epfv2_zoo.hub import get_record, publish_checkpoint
+    from epfv2_zoo.hub import publish_checkpoint
 
     if name not in TRAIN_RECIPES:
         raise ValueError(f"--train trains one of {sorted(TRAIN_RECIPES)}, not {name!r}; the bundled "
@@ -73,7 +73,7 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path, say=pri
     max_time = f"00:{hh:02d}:{mm // 60:02d}:{mm % 60:02d}"
     say(f"[demo] --train: {name} with recipe {recipe}, at most {steps} steps / {max_time} (dd:hh:mm:ss).\n"
           f"[demo] What to expect on a CPU: fewer than a hundred optimiser steps, a model still near the mean-pose "
-          f"baseline. This shows the pipeline (train, publish, load by name, stream), not a useful model; the model "
+          f"baseline. This shows the pipeline (train, publish, load, stream), not a useful model; the model "
           f"that learns on a CPU is the bundled {DEFAULT_WEIGHTS} (run `epfv2 demo` without --train).")
     code = cli_main(["fit", "--config", recipe, "--trainer.max_steps", str(steps), "--trainer.max_time", max_time,
                      "--trainer.default_root_dir", str(root), "--trainer.val_check_interval", str(steps),
@@ -87,8 +87,10 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path, say=pri
             raise RuntimeError(f"training wrote no checkpoint under {root}")
         ckpt = found[-1]
     demo_name = f"{name}.demo"  # not the record's name: its weights (bundled, or planned) are other ones
+    trained = (f"The built-in synthetic egocentric rig (epfv2_zoo.data.synthetic) - not real data: recipe {recipe} "
+               f"on 8 sequences, at most {steps} optimiser steps or {minutes:g} minutes, by `epfv2 demo --train`.")
     folder = publish_checkpoint(ckpt, out / "published" / demo_name, demo_name, repo_id=f"local/{demo_name}",
-                                training_data=get_record(name).training_data)
+                                training_data=trained)
     say(f"[demo] published {demo_name} to {folder.path}; loading it from there")
     return folder.path
 
