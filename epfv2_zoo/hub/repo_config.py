@@ -46,6 +46,16 @@ FORMAT = "epfv2_zoo/1"
 CUSTOM = "custom"
 #: How ``model.safetensors`` may store its floating-point tensors (``torch`` dtype names); the first is the default.
 WEIGHTS_DTYPES = ("float32", "float16")
+
+
+def check_weights_dtype(dtype: str) -> str:
+    """``dtype`` when it is one of :data:`WEIGHTS_DTYPES`; :class:`RepoFormatError` (a ``ValueError``) naming them
+    otherwise."""
+    if dtype not in WEIGHTS_DTYPES:
+        raise RepoFormatError(f"weights_dtype {dtype!r} is not one of {', '.join(WEIGHTS_DTYPES)}")
+    return dtype
+
+
 #: Config fields that only matter while training; a config equal to a registered one up to these is that one.
 TRAINING_ONLY_FIELDS = (("backbone", "pretrained"), ("backbone", "freeze"), ("backbone", "drop_path_rate"),
                         ("decoder", "dropout"))
@@ -122,8 +132,7 @@ class RepoConfig:
     weights_dtype: str = WEIGHTS_DTYPES[0]
 
     def __post_init__(self) -> None:
-        if self.weights_dtype not in WEIGHTS_DTYPES:
-            raise RepoFormatError(f"weights_dtype {self.weights_dtype!r} is not one of {', '.join(WEIGHTS_DTYPES)}")
+        check_weights_dtype(self.weights_dtype)
 
     def to_dict(self) -> dict[str, Any]:
         d = {"format": FORMAT, "name": self.name, "architecture": self.architecture, "model": self.model.to_dict(),

@@ -11,7 +11,7 @@ import torch
 from torch import nn
 
 from epfv2_zoo.hub.errors import RepoFormatError, WeightsMismatchError
-from epfv2_zoo.hub.repo_config import WEIGHTS_DTYPES
+from epfv2_zoo.hub.repo_config import WEIGHTS_DTYPES, check_weights_dtype
 from epfv2_zoo.models.state_dict import describe_problems, listing, state_dict_problems
 
 
@@ -37,9 +37,7 @@ def save_weights(model: nn.Module, path: str | Path, dtype: str = WEIGHTS_DTYPES
     as ``dtype`` (one of :data:`~epfv2_zoo.hub.repo_config.WEIGHTS_DTYPES`; integer buffers keep theirs)."""
     from safetensors.torch import save_file
 
-    if dtype not in WEIGHTS_DTYPES:
-        raise ValueError(f"weights dtype {dtype!r} is not one of {', '.join(WEIGHTS_DTYPES)}")
-    store = getattr(torch, dtype)
+    store = getattr(torch, check_weights_dtype(dtype))
     state = {k: v.detach().to("cpu", store if v.is_floating_point() else v.dtype).contiguous()
              for k, v in model.state_dict().items()}
     # One metadata key: safetensors writes its metadata map in hash order, so two keys would make the bytes (and
