@@ -193,3 +193,8 @@ def test_a_weights_dtype_that_is_not_the_stored_one_is_refused(checkpoint, tmp_p
     (tmp_path / "f" / "config.json").write_text(json.dumps({**config, "weights_dtype": "float16"}))
     with pytest.raises(RepoFormatError, match="says weights_dtype float16, but .* stored as torch.float32"):
         load(tmp_path / "f")
+    from epfv2_zoo.hub.weights import save_weights
+
+    with pytest.raises(RepoFormatError, match="'bfloat16' is not one of float32, float16"):
+        save_weights(create_model("epfv2-tiny"), tmp_path / "w.safetensors", "bfloat16")  # the public writer alone
+    assert not (tmp_path / "w.safetensors").exists()
