@@ -37,6 +37,8 @@ from epfv2_zoo.viz.rerun_log import INSTALL_HINT
 DEFAULT_TRAIN = "epfv2-r18"
 #: (Not epfv2-mnv4s: it ships trained, from a two-stage recipe a bounded one-stage run would only shadow.)
 TRAIN_RECIPES = {"epfv2-r18": "synthetic_r18"}
+#: Training sequences --train renders (a bounded run sees few of them anyway).
+TRAIN_SEQUENCES = 8
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -77,7 +79,7 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path, say=pri
           f"that learns on a CPU is the bundled {DEFAULT_WEIGHTS} (run `epfv2 demo` without --train).")
     code = cli_main(["fit", "--config", recipe, "--trainer.max_steps", str(steps), "--trainer.max_time", max_time,
                      "--trainer.default_root_dir", str(root), "--trainer.val_check_interval", str(steps),
-                     "--data.init_args.config.train_sequences", "8"])
+                     "--data.init_args.config.train_sequences", str(TRAIN_SEQUENCES)])
     if code:
         raise RuntimeError(f"training {name} failed (exit status {code})")
     ckpt = root / "checkpoints" / "last.ckpt"
@@ -88,7 +90,7 @@ def _train_and_publish(name: str, minutes: float, steps: int, out: Path, say=pri
         ckpt = found[-1]
     demo_name = f"{name}.demo"  # not the record's name: its weights (bundled, or planned) are other ones
     trained = (f"The built-in synthetic egocentric rig (epfv2_zoo.data.synthetic) - not real data: recipe {recipe} "
-               f"on 8 sequences, at most {steps} optimiser steps or {minutes:g} minutes, by `epfv2 demo --train`.")
+               f"on {TRAIN_SEQUENCES} sequences, at most {steps} optimiser steps or {minutes:g} minutes, by `epfv2 demo --train`.")
     folder = publish_checkpoint(ckpt, out / "published" / demo_name, demo_name, repo_id=f"local/{demo_name}",
                                 training_data=trained)
     say(f"[demo] published {demo_name} to {folder.path}; loading it from there")
